@@ -1,0 +1,37 @@
+# WMDS profile: The prototype (method.md §5).
+# A ROS 2 parameter file: `--ros-args --params-file config/prototype.yaml`.
+# '/**' holds the facts every node shares; each node has its own section.
+# SI units; angles in rad (degrees in comments only).
+/**:
+  ros__parameters:
+    # --- base (method.md §5) ---
+    mass: 1302.0                 # m [kg]
+    cg_height: 0.481            # h_CG [m]
+    triangle_edge: 2.30        # l_t [m]
+    yaw_inertia: 1177.0         # Θ_zz,DS [kg m²]
+    steer_inertia: 2.1       # Θ_steer [kg m²]
+    wheel_radius: 0.15       # r_w [m]
+    gear_ratio: 5.0          # Neugart PLFN 140
+    wheel_torque_max: 1200.0 # 240 N m motor peak × 5 [N m]
+    steer_torque_max: 1200.0 # [N m]
+    mu_max: 1.0              # friction demand limit; rollover check uses it
+    # --- CAN bus (python-can) ---
+    can_interface: udp_multicast   # socketcan on the prototype
+    can_channel: 239.74.163.2      # can0 on the prototype
+    can_bitrate: 500000
+    # --- BAMOCAR-D3 inverters (bamocar.md): traction 1-3, steer 1-3 ---
+    inverter_rx_ids: [513, 514, 515, 529, 530, 531]   # 0x201-0x203, 0x211-0x213
+    inverter_tx_ids: [385, 386, 387, 401, 402, 403]   # 0x181-0x183, 0x191-0x193
+    torque_full_scale: 1200.0        # wheel torque at digit 32767 [N m]
+    steer_torque_full_scale: 1200.0  # steer torque at digit 32767 [N m]
+    speed_max_rpm: 6500.0            # N_max, register 0xC8 [rpm]
+    position_counts_per_rev: 65536
+    inverter_can_timeout_ms: 50      # register 0xD0 [ms]
+    # --- clamp relay module (bamocar.md) ---
+    relay_keepalive_id: 240    # 0x0F0
+    relay_status_id: 241       # 0x0F1
+    relay_timeout_ms: 50.0
+    relay_rearm_frames: 10
+    relay_keepalive_period_ms: 20.0
+
+# Node sections follow (each package owns its node's section).

@@ -1,0 +1,296 @@
+"""The thin ROS shell every WMDS node shares.
+
+- :class:`WmdsNode`: declares the node's parameters from its spec table (rclpy
+  refuses out-of-range values, missing required values are refused at start-up
+  with a message naming the parameter), guards later changes, and owns a
+  :class:`Health`.
+- :class:`Health`: the heartbeat (sent from the node's working loop, never from a
+  timer of its own) and the node's status on /diagnostics, built from named
+  conditions, so that several causes can be active and each one is named.
+- :func:`run_node`: ``main()`` in the Jazzy form: init, spin, clean exit on
+  SIGINT/SIGTERM (code 0), refused configuration (code 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+import math
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Header
+
+from .core.params import ConfigError, ParamSpec, validate_value, validate_values
+from .topics import DIAGNOSTICS, HEARTBEAT, STREAM_QOS
+
+__all__ = ['Health', 'WmdsNode', 'declare_parameters', 'run_node', 'OK', 'WARN', 'ERROR', 'STALE']
+
+#: Diagnostic levels as ints (the message field is a byte).
+OK = DiagnosticStatus.OK[0]
+WARN = DiagnosticStatus.WARN[0]
+ERROR = DiagnosticStatus.ERROR[0]
+STALE = DiagnosticStatus.STALE[0]
+
+_PARAM_TYPES = {
+    'bool': Parameter.Type.BOOL,
+    'int': Parameter.Type.INTEGER,
+    'float': Parameter.Type.DOUBLE,
+    'str': Parameter.Type.STRING,
+    'bool[]': Parameter.Type.BOOL_ARRAY,
+    'int[]': Parameter.Type.INTEGER_ARRAY,
+    'float[]': Parameter.Type.DOUBLE_ARRAY,
+    'str[]': Parameter.Type.STRING_ARRAY,
+}
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Build the rclpy descriptor of one spec (ranges only for scalars)."""
+    desc = ParameterDescriptor(name=spec.name, type=_PARAM_TYPES[spec.kind].value,
+                               description=spec.description, read_only=spec.read_only)
+    constraints = []
+    if spec.choices:
+        constraints.append('one of: ' + ', '.join(spec.choices))
+    if spec.safety:
+        constraints.append('safety limit: cannot change while the watchdog is ARMED')
+    desc.additional_constraints = '; '.join(constraints)
+    if spec.kind == 'float' and (spec.lower is not None or spec.upper is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if spec.lower is None else float(spec.lower),
+            to_value=math.inf if spec.upper is None else float(spec.upper), step=0.0)]
+    elif spec.kind == 'int' and (spec.lower is not None or spec.upper is not None):
+        desc.integer_range = [IntegerRange(
+            from_value=-(2 ** 63) if spec.lower is None else int(spec.lower),
+            to_value=2 ** 63 - 1 if spec.upper is None else int(spec.upper), step=0)]
+    return desc
+
+
+def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return the checked values.
+
+    Raises
+    ------
+    ConfigError
+        Listing each missing, mistyped or out-of-range parameter.
+    """
+    specs = tuple(specs)
+    given: dict[str, Any] = {}
+    problems: list[str] = []
+    for spec in specs:
+        desc = _descriptor(spec)
+        default = spec.default if spec.default is not None else _PARAM_TYPES[spec.kind]
+        if spec.kind == 'float' and isinstance(default, int) and not isinstance(default, bool):
+            default = float(default)
+        try:
+            node.declare_parameter(spec.name, default, desc)
+            given[spec.name] = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:
+            pass  # reported by validate_values as missing
+        except InvalidParameterTypeException as exc:
+            problems.append(f'{spec.name}: wrong type, expected {spec.kind} ({exc})')
+        except InvalidParameterValueException as exc:
+            override = node._parameter_overrides.get(spec.name)  # noqa: SLF001
+            if override is not None and validate_value(spec, override.value):
+                given[spec.name] = override.value  # validate_values names the rule
+            else:
+                problems.append(f'{spec.name}: refused by rclpy ({exc})')
+    try:
+        values = validate_values(specs, given, source='the parameter file (--params-file)')
+    except ConfigError as exc:
+        problems.extend(exc.problems)
+    if problems:
+        raise ConfigError(problems)
+    return values
+
+
+class Health:
+    """Heartbeat and /diagnostics status of one node.
+
+    Conditions are named (``'odom_stale'``, ``'bad_input'``): :meth:`fault` and
+    :meth:`warn` raise one, :meth:`clear` ends it. A raised condition is
+    published at once and stays in the status for at least ``hold`` seconds after
+    it was last raised, so a single bad sample is seen by every subscriber.
+
+    Parameters
+    ----------
+    node : Node
+        The owner; its name is the status name and the heartbeat's frame_id.
+    hold : float > 0
+        Minimum time a condition stays reported after it was last raised [s].
+    period : float > 0
+        Period of the regular /diagnostics publication [s].
+    heartbeat_period : float >= 0
+        Smallest interval between two heartbeats [s]; :meth:`beat` may be called
+        every cycle.
+    """
+
+    def __init__(self, node: Node, hold: float = 1.0, period: float = 0.5,
+                 heartbeat_period: float = 0.005) -> None:
+        self._node = node
+        self._name = node.get_name()
+        self._hold = hold
+        self._heartbeat_period = heartbeat_period
+        self._last_beat = -math.inf
+        self._conditions: dict[str, tuple[int, str, float]] = {}
+        self._values: dict[str, str] = {}
+        self._heartbeat = Header(frame_id=self._name)
+        self._hb_pub = node.create_publisher(Header, HEARTBEAT, STREAM_QOS)
+        self._diag_pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._timer = node.create_timer(period, self.publish)
+
+    def beat(self) -> None:
+        """Publish the heartbeat, at most once per heartbeat period; call it every cycle."""
+        now = time.monotonic()
+        if now - self._last_beat < self._heartbeat_period:
+            return
+        self._last_beat = now
+        self._heartbeat.stamp = self._node.get_clock().now().to_msg()
+        self._hb_pub.publish(self._heartbeat)
+
+    def _raise(self, key: str, level: int, message: str) -> None:
+        old = self._conditions.get(key)
+        self._conditions[key] = (level, message, time.monotonic())
+        if old is None or old[0] != level or old[1] != message:
+            log = self._node.get_logger()
+            (log.error if level >= ERROR else log.warning)(message)
+            self.publish()
+
+    def fault(self, key: str, message: str) -> None:
+        """Raise (or refresh) an ERROR condition: the watchdog trips on it."""
+        self._raise(key, ERROR, message)
+
+    def warn(self, key: str, message: str) -> None:
+        """Raise (or refresh) a WARN condition (a limit is active, for example)."""
+        self._raise(key, WARN, message)
+
+    def clear(self, key: str) -> None:
+        """End a condition (it still shows until its hold time has passed)."""
+        cond = self._conditions.get(key)
+        if cond is not None and time.monotonic() - cond[2] >= self._hold:
+            del self._conditions[key]
+
+    def active(self, key: str) -> bool:
+        """True while a condition is reported."""
+        return key in self._conditions
+
+    def set_value(self, key: str, value: object) -> None:
+        """Report a key-value pair (counters, latencies) with the next status."""
+        self._values[key] = str(value)
+
+    @property
+    def level(self) -> int:
+        """The highest level of the reported conditions (OK when none)."""
+        return max((c[0] for c in self._conditions.values()), default=OK)
+
+    def status(self) -> DiagnosticStatus:
+        """The node's status as published."""
+        ordered = sorted(self._conditions.values(), key=lambda c: -c[0])
+        message = '; '.join(c[1] for c in ordered) if ordered else 'OK'
+        values = [KeyValue(key=k, value=v) for k, v in self._values.items()]
+        return DiagnosticStatus(level=bytes([self.level]), name=self._name, message=message,
+                                hardware_id=self._name, values=values)
+
+    def publish(self) -> None:
+        """Publish the status now."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        self._diag_pub.publish(msg)
+
+
+class WmdsNode(Node):
+    """Base of the graph's nodes: parameters from a spec table, and a :class:`Health`.
+
+    Subclasses pass their spec table, read ``self.params`` (checked values), call
+    ``self.health.beat()`` from their working loop, and may override
+    :meth:`refuse_parameter_change`, :meth:`on_parameters_changed` and :meth:`close`.
+
+    Raises
+    ------
+    ConfigError
+        At construction, when the parameters are refused.
+    """
+
+    def __init__(self, name: str, specs: Sequence[ParamSpec], **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.specs = {spec.name: spec for spec in specs}
+        self.params = declare_parameters(self, specs)
+        self.health = Health(self)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._closed = False
+
+    def refuse_parameter_change(self, spec: ParamSpec, value: Any) -> str:
+        """Return a reason to refuse a change at run time, or ``''`` to accept it."""
+        return ''
+
+    def on_parameters_changed(self, changed: dict[str, Any]) -> None:
+        """React to accepted changes (``self.params`` is already updated)."""
+
+    def close(self) -> None:
+        """Release resources (buses, files); called once on exit, ROS may be down."""
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            spec = self.specs.get(param.name)
+            if spec is None:
+                continue
+            reason = validate_value(spec, param.value) or self.refuse_parameter_change(
+                spec, param.value)
+            if reason:
+                self.get_logger().warning(f'parameter change refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        changed = {p.name: p.value for p in params if p.name in self.specs}
+        if changed:
+            self.params.update(changed)
+            self.on_parameters_changed(changed)
+
+    def shutdown(self) -> None:
+        """Run :meth:`close` once, then destroy the node."""
+        if not self._closed:
+            self._closed = True
+            try:
+                self.close()
+            finally:
+                self.destroy_node()
+
+
+def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
+             name: str = 'wmds') -> int:
+    """Run one node until SIGINT/SIGTERM; return the process exit code.
+
+    0 after a clean stop, 2 when the configuration was refused (each problem is
+    logged with the parameter, value and rule). Any other exception propagates
+    (a crash, exit code 1, that the watchdog sees as a lost heartbeat).
+    """
+    rclpy.init(args=args)
+    node: WmdsNode | None = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        logger = rclpy.logging.get_logger(name)
+        for problem in exc.problems:
+            logger.error(f'configuration refused: {problem}')
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+        rclpy.try_shutdown()
+    sys.stdout.flush()
+    return code

@@ -1,0 +1,154 @@
+"""Helpers for tests that start real nodes over DDS and real python-can buses.
+
+- :func:`graph_env`: an environment with its own ``ROS_DOMAIN_ID`` and discovery
+  kept on this machine, so tests (and developers) running at the same time do not
+  see each other's graphs.
+- :func:`unique_can_channel`: a multicast group of its own for python-can's
+  ``udp_multicast`` interface (the project routes 239.74.0.0/16 to loopback).
+- :class:`Probe`: an rclpy node in the test process, on its own context and
+  executor thread, to publish, subscribe, call services and wait for conditions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import os
+import random
+import sys
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from .topics import STREAM_QOS
+
+__all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe']
+
+_rng = random.Random(os.getpid() ^ time.time_ns())
+
+
+def unique_domain_id() -> int:
+    """A ROS domain id unlikely to be used by another test run on this machine."""
+    return _rng.randrange(1, 101)
+
+
+def unique_can_channel() -> str:
+    """A multicast group in 239.74.0.0/16 for one test's CAN bus."""
+    return f'239.74.{_rng.randrange(1, 255)}.{_rng.randrange(1, 255)}'
+
+
+def graph_env(domain_id: int, **extra: str) -> dict[str, str]:
+    """Environment for node processes of one test graph."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+    env.update(extra)
+    return env
+
+
+class Probe:
+    """A test-side rclpy node on its own context, spun in a background thread.
+
+    Parameters
+    ----------
+    domain_id : int
+        The test graph's ROS domain.
+    name : str
+        Node name.
+    """
+
+    def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Lock()
+        self.received: dict[str, list[Any]] = {}
+        self._thread = threading.Thread(target=self._spin, name=f'probe-{name}', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context went down under us
+                if not self.context.ok():
+                    return
+                raise
+
+    def subscribe(self, topic: str, msg_type: type, qos: QoSProfile | int = STREAM_QOS
+                  ) -> list[Any]:
+        """Collect every message of ``topic``; returns the (live) list."""
+        with self._lock:
+            box = self.received.setdefault(topic, [])
+
+        def store(msg: Any) -> None:
+            with self._lock:
+                box.append(msg)
+
+        self.node.create_subscription(msg_type, topic, store, qos)
+        return box
+
+    def messages(self, topic: str) -> list[Any]:
+        """A copy of what arrived on ``topic`` so far."""
+        with self._lock:
+            return list(self.received.get(topic, []))
+
+    def publisher(self, topic: str, msg_type: type, qos: QoSProfile | int = STREAM_QOS) -> Any:
+        """Create a publisher on the probe node."""
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def call(self, srv_type: type, name: str, request: Any = None, timeout: float = 10.0
+             ) -> Any:
+        """Call a service and return its response (raises TimeoutError)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'service {name} not available after {timeout} s')
+            future = client.call_async(request if request is not None else srv_type.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'service {name} did not answer in {timeout} s')
+                time.sleep(0.01)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    @staticmethod
+    def wait_for(condition: Callable[[], Any], timeout: float, interval: float = 0.02) -> Any:
+        """Poll ``condition`` until it returns something truthy; return it (or None)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            result = condition()
+            if result:
+                return result
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(interval)
+
+    def now(self) -> float:
+        """The probe's ROS time [s]."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+
+    def __enter__(self) -> Probe:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,54 @@
+"""Names and QoS of the graph's topics and services (interfaces.md), in one place."""
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+VEHICLE_IMU = '/vehicle/imu'
+VEHICLE_DONE = '/vehicle/done'
+ACCEL_REF = '/mca/accel_ref'
+TILT = '/mca/tilt'
+WHEEL_CMD = '/motion_control/wheel_cmd'
+DRIVE_JOINT_STATES = '/drive/joint_states'
+DRIVE_STATUS = '/drive/status'
+ODOM = '/wmds/odom'
+IMU = '/wmds/imu'
+HEARTBEAT = '/wmds/heartbeat'
+DIAGNOSTICS = '/diagnostics'
+SAFETY_STATE = '/safety/state'
+RELAY_CLOSED = '/safety/relay_closed'
+SAFETY_STOP = '/safety/stop'
+
+SRV_ARM = '/safety/arm'
+SRV_TRIP = '/safety/trip'
+SRV_RESET = '/safety/reset'
+
+#: Frames (ISO 8855 axes, interfaces.md).
+FRAME_ODOM = 'odom'
+FRAME_BASE = 'base_link'
+FRAME_VEHICLE = 'vehicle'
+
+#: Joint names of /motion_control/wheel_cmd and /drive/joint_states, in this order.
+DRIVE_JOINTS = ('wheel_1_drive', 'wheel_2_drive', 'wheel_3_drive')
+STEER_JOINTS = ('wheel_1_steer', 'wheel_2_steer', 'wheel_3_steer')
+WHEEL_JOINTS = DRIVE_JOINTS + STEER_JOINTS
+
+#: Node names (= executable names) and the package of each.
+NODE_PACKAGES = {
+    'vehicle_input': 'wmds_mca',
+    'mca': 'wmds_mca',
+    'motion_control': 'wmds_motion_control',
+    'can_bridge': 'wmds_drive_can',
+    'watchdog': 'wmds_safety',
+    'plant': 'wmds_sim',
+    'recorder': 'wmds_bringup',
+}
+
+#: Streams of the control path: reliable, the latest few samples.
+STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST,
+                        durability=DurabilityPolicy.VOLATILE)
+
+#: Latched states (/vehicle/done, /safety/stop, /safety/relay_closed): a late
+#: subscriber gets the last value.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

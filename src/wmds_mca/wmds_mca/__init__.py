@@ -1,0 +1,1 @@
+"""Vehicle input (manoeuvres, log replay) and the motion cueing algorithm of the WMDS."""

@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'wmds_safety'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='WMDS developers',
+    maintainer_email='wmds-dev@example.org',
+    description=('Safety watchdog of the WMDS: heartbeat supervision, predictive '
+                 'geofence, clamp relay drivers, arming.'),
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'watchdog = wmds_safety.watchdog_node:main',
+        ],
+    },
+)

@@ -1,0 +1,4 @@
+"""Safety watchdog of the WMDS.
+
+Heartbeat supervision, predictive geofence, clamp relay drivers, arming.
+"""

@@ -1,0 +1,264 @@
+r"""Frames of the clamp relay module (bamocar.md, "Clamp relay module"), as bytes.
+
+Pure codec plus the module's own acceptance rules, so that the watchdog, the
+plant's emulation and the tests agree on one definition:
+
+- keep-alive, watchdog → module, DLC 2: ``[counter, counter ^ 0xA5]``, the counter
+  rolls by exactly +1 modulo 256;
+- open command, watchdog → module, DLC 1: ``[0x00]``, the relay opens at once;
+- status, module → watchdog, DLC 2 every 20 ms: ``[relay_closed, estop_pressed]``
+  (each byte 0 or 1).
+
+The identifiers (``relay_keepalive_id``, ``relay_status_id``) are parameters
+(:data:`wmds_safety.core.relay_config.RELAY_SPECS`); this module sees only data
+bytes. :class:`RelayModule` is the module's behaviour as a pure state machine
+(time passed in), used by the plant's emulation and the tests' stand-in bus.
+
+Examples
+--------
+>>> encode_keepalive(7).hex()
+'07a2'
+>>> decode_command(bytes([7, 7 ^ 0xA5]))
+KeepAlive(counter=7)
+>>> decode_command(b'\x00')
+OpenCommand()
+>>> decode_status(encode_status(RelayStatus(relay_closed=True, estop_pressed=False)))
+RelayStatus(relay_closed=True, estop_pressed=False)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+__all__ = ['CHECK_XOR', 'OPEN_COMMAND', 'RelayFrameError', 'KeepAlive', 'OpenCommand',
+           'RelayStatus', 'encode_keepalive', 'decode_keepalive', 'encode_open',
+           'decode_command', 'encode_status', 'decode_status', 'next_counter',
+           'RelayModule']
+
+#: The check byte of a keep-alive is the counter XOR this constant.
+CHECK_XOR = 0xA5
+
+#: Data of the open command (DLC 1).
+OPEN_COMMAND = b'\x00'
+
+
+class RelayFrameError(ValueError):
+    """A relay-module frame is malformed (wrong length, check byte or value).
+
+    Examples: a keep-alive of DLC 3, a check byte that is not counter ^ 0xA5, a
+    status byte other than 0 or 1, a one-byte command other than 0x00.
+    """
+
+
+@dataclass(frozen=True, slots=True)
+class KeepAlive:
+    """One keep-alive.
+
+    Attributes
+    ----------
+    counter : int within [0, 255]
+        Rolling counter [-].
+    """
+
+    counter: int
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.counter, int) or not 0 <= self.counter <= 255:
+            raise ValueError(f'keep-alive counter = {self.counter!r}, must be an int in [0, 255]')
+
+
+@dataclass(frozen=True, slots=True)
+class OpenCommand:
+    """The open command: the module opens the relay at once."""
+
+
+@dataclass(frozen=True, slots=True)
+class RelayStatus:
+    """The module's status frame.
+
+    Attributes
+    ----------
+    relay_closed : bool
+        The relay is closed: the clamp magnets are powered.
+    estop_pressed : bool
+        The hard-wired emergency-stop input is pressed.
+    """
+
+    relay_closed: bool
+    estop_pressed: bool
+
+
+def next_counter(counter: int) -> int:
+    """The counter that must follow ``counter`` (previous + 1 modulo 256).
+
+    >>> next_counter(255)
+    0
+    """
+    return (counter + 1) % 256
+
+
+def encode_keepalive(counter: int) -> bytes:
+    """Data of the keep-alive with ``counter`` (DLC 2).
+
+    Raises
+    ------
+    ValueError
+        The counter is not an int within [0, 255].
+    """
+    return bytes([KeepAlive(counter).counter, counter ^ CHECK_XOR])
+
+
+def encode_open() -> bytes:
+    """Data of the open command (DLC 1)."""
+    return OPEN_COMMAND
+
+
+def decode_keepalive(data: bytes | bytearray) -> KeepAlive:
+    """Decode a keep-alive and check its check byte.
+
+    Raises
+    ------
+    RelayFrameError
+        Not DLC 2, or the check byte is not counter ^ 0xA5.
+    """
+    data = bytes(data)
+    if len(data) != 2:
+        raise RelayFrameError(f'keep-alive DLC = {len(data)}, must be 2')
+    counter, check = data
+    if check != counter ^ CHECK_XOR:
+        raise RelayFrameError(f'keep-alive check byte = 0x{check:02X}, must be counter '
+                              f'0x{counter:02X} ^ 0x{CHECK_XOR:02X} = 0x{counter ^ CHECK_XOR:02X}')
+    return KeepAlive(counter)
+
+
+def decode_command(data: bytes | bytearray) -> KeepAlive | OpenCommand:
+    """Decode a frame on the keep-alive identifier: a keep-alive or the open command.
+
+    Raises
+    ------
+    RelayFrameError
+        Neither a valid keep-alive (DLC 2) nor the open command (DLC 1, ``00``).
+    """
+    data = bytes(data)
+    if len(data) == 1:
+        if data != OPEN_COMMAND:
+            raise RelayFrameError(f'open command data = 0x{data[0]:02X}, must be 0x00')
+        return OpenCommand()
+    if len(data) == 2:
+        return decode_keepalive(data)
+    raise RelayFrameError(f'relay command DLC = {len(data)}, must be 1 (open) or 2 (keep-alive)')
+
+
+def encode_status(status: RelayStatus) -> bytes:
+    """Data of the module's status frame (DLC 2)."""
+    return bytes([1 if status.relay_closed else 0, 1 if status.estop_pressed else 0])
+
+
+def decode_status(data: bytes | bytearray) -> RelayStatus:
+    """Decode the module's status frame.
+
+    Raises
+    ------
+    RelayFrameError
+        Not DLC 2, or a byte other than 0 or 1.
+    """
+    data = bytes(data)
+    if len(data) != 2:
+        raise RelayFrameError(f'relay status DLC = {len(data)}, must be 2')
+    for index, value in enumerate(data):
+        if value not in (0, 1):
+            raise RelayFrameError(f'relay status byte {index} = {value}, must be 0 or 1')
+    return RelayStatus(relay_closed=data[0] == 1, estop_pressed=data[1] == 1)
+
+
+class RelayModule:
+    """The relay module's rules (bamocar.md), as a pure state machine.
+
+    The relay is energise-to-run: it closes only after ``rearm_frames``
+    consecutive valid keep-alives, and opens at once on the open command, a
+    malformed frame, a counter that does not advance by exactly 1, or when no
+    valid keep-alive arrived for more than ``timeout``. A pressed emergency stop
+    opens it too and keeps it open while pressed.
+
+    Parameters
+    ----------
+    timeout : float > 0
+        Longest gap between two valid keep-alives [s] (``relay_timeout_ms``).
+    rearm_frames : int >= 1
+        Consecutive valid keep-alives needed to close again [-].
+
+    Examples
+    --------
+    >>> m = RelayModule(timeout=0.05, rearm_frames=2)
+    >>> m.on_command(encode_keepalive(1), 0.00); m.on_command(encode_keepalive(2), 0.02)
+    >>> m.update(0.03), m.update(0.08)
+    (True, False)
+    """
+
+    def __init__(self, timeout: float, rearm_frames: int) -> None:
+        if not math.isfinite(timeout) or timeout <= 0.0:
+            raise ValueError(f'relay timeout = {timeout} s, must be > 0')
+        if rearm_frames < 1:
+            raise ValueError(f'relay rearm_frames = {rearm_frames}, must be >= 1')
+        self.timeout = timeout
+        self.rearm_frames = rearm_frames
+        self.closed = False
+        self.estop_pressed = False
+        self.last_counter: int | None = None
+        self.valid_in_row = 0
+        self.last_valid: float = -math.inf
+        #: Why the relay last opened (for logs and tests), '' while never opened.
+        self.open_reason = ''
+
+    def _open(self, reason: str) -> None:
+        if self.closed:
+            self.open_reason = reason
+        self.closed = False
+        self.valid_in_row = 0
+
+    def on_command(self, data: bytes | bytearray, t: float) -> None:
+        """Handle one frame received on the keep-alive identifier at time ``t`` [s]."""
+        try:
+            frame = decode_command(data)
+        except RelayFrameError as exc:
+            self._open(f'malformed frame: {exc}')
+            self.last_counter = None
+            return
+        if isinstance(frame, OpenCommand):
+            self._open('open command')
+            self.last_counter = None
+            return
+        if self.last_counter is not None and frame.counter != next_counter(self.last_counter):
+            self._open(f'keep-alive counter {frame.counter} after {self.last_counter}, '
+                       f'must advance by exactly 1')
+            self.last_counter = frame.counter
+            self.valid_in_row = 1
+            self.last_valid = t
+            return
+        self.last_counter = frame.counter
+        self.last_valid = t
+        # frames received while the emergency stop is pressed do not count to re-arm
+        self.valid_in_row = 0 if self.estop_pressed else self.valid_in_row + 1
+        if self.valid_in_row >= self.rearm_frames:
+            self.closed = True
+
+    def set_estop(self, pressed: bool) -> None:
+        """Set the hard-wired emergency-stop input; pressing it opens the relay."""
+        self.estop_pressed = bool(pressed)
+        if self.estop_pressed:
+            self._open('emergency stop pressed')
+
+    def update(self, t: float) -> bool:
+        """Apply the keep-alive time-out at time ``t`` [s]; return whether the relay is closed."""
+        if t - self.last_valid > self.timeout:
+            if self.closed:
+                self._open(f'no valid keep-alive for {1e3 * (t - self.last_valid):.0f} ms '
+                           f'> {1e3 * self.timeout:.0f} ms')
+            self.valid_in_row = 0
+            self.last_counter = None
+        return self.closed
+
+    def status(self) -> RelayStatus:
+        """The status frame content."""
+        return RelayStatus(relay_closed=self.closed, estop_pressed=self.estop_pressed)

@@ -20,6 +20,9 @@ from typing import IO
 
 __all__ = ['resolve_executable', 'ros_args', 'NodeProcess']
 
+#: Module-level name: inside NodeProcess, ``signal`` is the method.
+_SIGINT = signal.SIGINT
+
 
 def resolve_executable(package: str, executable: str) -> list[str]:
     """Return the command that starts ``executable`` of ``package``.
@@ -164,7 +167,7 @@ class NodeProcess:
         if self.alive():
             os.kill(self.pid, sig)
 
-    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
+    def stop(self, timeout: float = 10.0, sig: int = _SIGINT) -> int:
         """Ask the process to stop with SIGINT, kill it after ``timeout``; return its code."""
         if self.proc is None:
             return 0

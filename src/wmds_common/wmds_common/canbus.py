@@ -3,11 +3,31 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+import socket
+import sys
 from typing import Any
 
 import can
 
 __all__ = ['open_bus', 'describe_bus']
+
+#: Linux socket option (not exported by Python's socket module): 0 = deliver only the
+#: groups this socket joined. The default 1 delivers every group joined by any socket on
+#: the host to every socket bound to the port, so two udp_multicast buses on different
+#: groups (two tests running at once) would see each other's frames.
+_IP_MULTICAST_ALL = 49
+
+
+def _isolate_multicast_group(bus: can.BusABC) -> None:
+    """Restrict a udp_multicast bus to its own group (Linux only; no-op elsewhere)."""
+    sock = getattr(getattr(bus, '_multicast', None), '_socket', None)
+    if sys.platform.startswith('linux') and isinstance(sock, socket.socket):
+        level = socket.IPPROTO_IPV6 if sock.family == socket.AF_INET6 else socket.IPPROTO_IP
+        option = 29 if sock.family == socket.AF_INET6 else _IP_MULTICAST_ALL  # IPV6_MULTICAST_ALL
+        try:
+            sock.setsockopt(level, option, 0)
+        except OSError:
+            pass  # an old kernel: groups may cross-talk, nothing else changes
 
 
 def describe_bus(params: Mapping[str, Any]) -> str:
@@ -29,7 +49,10 @@ def open_bus(params: Mapping[str, Any], **kwargs: Any) -> can.BusABC:
     if interface not in ('virtual', 'udp_multicast'):
         options.setdefault('bitrate', params['can_bitrate'])
     try:
-        return can.Bus(interface=interface, channel=channel, **options)
+        bus = can.Bus(interface=interface, channel=channel, **options)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         raise can.CanInitializationError(
             f'cannot open CAN bus {describe_bus(params)}: {exc}') from exc
+    if interface == 'udp_multicast':
+        _isolate_multicast_group(bus)
+    return bus

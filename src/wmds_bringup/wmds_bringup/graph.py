@@ -1,0 +1,584 @@
+"""Running the whole graph: one process per node, supervised, armed, stopped in order.
+
+:class:`GraphRunner` executes a :class:`~wmds_bringup.core.session.SessionPlan`:
+
+1. start every node in its own process (``ros2 run`` where the ROS 2 CLI exists,
+   else the installed executable, see :func:`wmds_common.process.resolve_executable`),
+   with the profile as ``--params-file`` and the plan's ``-p`` overrides; each
+   output line is printed with the node's name in front;
+2. wait for every node's heartbeat and for the watchdog's state;
+3. arm the watchdog (``/safety/arm``) and wait until the relay is closed;
+4. start the manoeuvre (``/vehicle_input/start``), wait for ``/vehicle/done``
+   and for the session's duration, watching for a crashed node and a trip;
+5. stop in order (``STOP_ORDER``): vehicle_input, mca, motion_control (the
+   input stops, the torque goes to zero), then the watchdog is tripped
+   (inverters locked, relay open) unless it already is, then can_bridge,
+   watchdog, plant, and the recorder last (the bag is finalised).
+
+The runner watches the graph through :class:`GraphMonitor`, an rclpy node of its
+own on its own context (the domain is the environment's ``ROS_DOMAIN_ID``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+import enum
+import os
+from pathlib import Path
+import shutil
+import signal
+import sys
+import threading
+import time
+from typing import TextIO
+
+from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Bool, Header
+from std_srvs.srv import Trigger
+from wmds_common.process import NodeProcess, ros_args
+import wmds_common.topics as topics
+
+from .core.session import SessionPlan
+
+__all__ = ['ExitCode', 'SafetyView', 'parse_safety_state', 'GraphProcess', 'GraphMonitor',
+           'GraphRunner', 'SessionResult', 'ros2_cli']
+
+
+class ExitCode(enum.IntEnum):
+    """Exit codes of ``wmds run`` (and ``wmds demo``)."""
+
+    OK = 0
+    FAILED = 1          # the graph did not come up, arming refused, a step timed out
+    USAGE = 2           # a bad argument or profile
+    NODE_CRASHED = 3    # a node exited while the session ran (named in the output)
+    TRIPPED = 4         # the watchdog tripped during the session (cause printed)
+    INTERRUPTED = 130   # Ctrl-C / SIGTERM (the graph was still stopped in order)
+
+
+def ros2_cli() -> str | None:
+    """Path of the ``ros2`` command, or None where the ROS 2 CLI is not installed."""
+    return shutil.which('ros2')
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyView:
+    """What the runner reads from one /safety/state message."""
+
+    state: str           # 'DISARMED', 'ARMED', 'TRIPPED' or '' when not found
+    cause: str           # trip cause ('' when none)
+    message: str         # the status message as sent
+    values: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ready(self) -> bool:
+        """True when the watchdog says it would accept an arm request."""
+        for key in ('ready', 'arm_ready', 'armable', 'can_arm'):
+            if key in self.values:
+                return self.values[key].strip().lower() in ('true', '1', 'yes')
+        return self.state == 'DISARMED'
+
+
+_STATES = ('TRIPPED', 'DISARMED', 'ARMED')
+
+
+def parse_safety_state(msg: DiagnosticArray) -> SafetyView:
+    """Read the watchdog's state, trip cause and values out of /safety/state."""
+    if not msg.status:
+        return SafetyView('', '', '')
+    status = msg.status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    state = values.get('state', '').strip().upper()
+    if state not in _STATES:
+        words = status.message.upper().replace(':', ' ').replace(',', ' ').split()
+        state = next((s for s in _STATES if s in words), '')
+    cause = ''
+    for key in ('trip_cause', 'cause', 'trip'):
+        if values.get(key):
+            cause = values[key]
+            if values.get('trip_detail'):
+                cause += f': {values["trip_detail"]}'
+            break
+    if not cause and state == 'TRIPPED':
+        cause = status.message
+    return SafetyView(state, cause, status.message, values)
+
+
+class GraphProcess(NodeProcess):
+    """A node process started through ``ros2 run`` (where it exists) or directly.
+
+    Signals go to the process group (``ros2 run`` itself is a parent process), and
+    an optional command prefix (``ros2 run --prefix`` semantics: ``ip netns exec
+    ns``, ``taskset -c 1``) runs before the executable.
+    """
+
+    def __init__(self, package: str, executable: str, params_files: Sequence[Path],
+                 overrides: Mapping[str, object], env: Mapping[str, str],
+                 on_line: Callable[[str], None], prefix: Sequence[str] = (),
+                 use_ros2_cli: bool | None = None) -> None:
+        super().__init__(package, executable, params_files, overrides, env, on_line)
+        ros2 = ros2_cli() if use_ros2_cli is None or use_ros2_cli else None
+        if ros2:
+            self.command = [ros2, 'run', package, executable] + ros_args(params_files, overrides)
+        self.command = list(prefix) + self.command
+        self.stop_code: int | None = None
+
+    def signal(self, sig: int) -> None:
+        """Send a signal to the node's process group."""
+        if self.alive():
+            try:
+                os.killpg(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
+        """SIGINT to the group, SIGKILL after ``timeout``; return the exit code."""
+        if self.proc is None:
+            return 0
+        if self.proc.poll() is None:
+            self.signal(signal.SIGCONT)
+            self.signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+                self.signal(signal.SIGKILL)
+                self.proc.wait(5.0)
+        if self._reader is not None:
+            self._reader.join(2.0)
+        self.stop_code = self.proc.returncode
+        return self.proc.returncode
+
+
+class GraphMonitor:
+    """The runner's own view of the graph: heartbeats, safety state, done flag.
+
+    Parameters
+    ----------
+    domain_id : int or None
+        ROS domain; None: ``ROS_DOMAIN_ID`` from the environment (0 when unset).
+    """
+
+    def __init__(self, domain_id: int | None = None) -> None:
+        if domain_id is None:
+            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('wmds_run', context=self.context)
+        self._lock = threading.Lock()
+        self.heartbeats: dict[str, float] = {}
+        self.safety: SafetyView | None = None
+        self.safety_history: list[tuple[float, SafetyView]] = []
+        self.done = False
+        self.relay_closed: bool | None = None
+        self.safety_stop: bool | None = None
+        self.drive_status: DiagnosticArray | None = None
+        self.drive_status_time = 0.0
+        node = self.node
+        node.create_subscription(Header, topics.HEARTBEAT, self._on_heartbeat, topics.STREAM_QOS)
+        node.create_subscription(DiagnosticArray, topics.SAFETY_STATE, self._on_safety, 10)
+        node.create_subscription(Bool, topics.VEHICLE_DONE, self._on_done, topics.LATCHED_QOS)
+        node.create_subscription(Bool, topics.RELAY_CLOSED, self._on_relay, topics.LATCHED_QOS)
+        node.create_subscription(Bool, topics.SAFETY_STOP, self._on_stop, topics.LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, topics.DRIVE_STATUS, self._on_drive, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, name='wmds-run-monitor',
+                                        daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context went down under us
+                if not self.context.ok():
+                    return
+                raise
+
+    def _on_heartbeat(self, msg: Header) -> None:
+        with self._lock:
+            self.heartbeats[msg.frame_id] = time.monotonic()
+
+    def _on_safety(self, msg: DiagnosticArray) -> None:
+        view = parse_safety_state(msg)
+        with self._lock:
+            previous = self.safety
+            self.safety = view
+            if previous is None or previous.state != view.state or previous.cause != view.cause:
+                self.safety_history.append((time.monotonic(), view))
+
+    def _on_done(self, msg: Bool) -> None:
+        with self._lock:
+            self.done = self.done or bool(msg.data)
+
+    def _on_relay(self, msg: Bool) -> None:
+        with self._lock:
+            self.relay_closed = bool(msg.data)
+
+    def _on_stop(self, msg: Bool) -> None:
+        with self._lock:
+            self.safety_stop = bool(msg.data)
+
+    def _on_drive(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            self.drive_status = msg
+            self.drive_status_time = time.monotonic()
+
+    def heartbeat_age(self, name: str) -> float:
+        """Seconds since the last heartbeat of ``name`` (inf if none yet)."""
+        with self._lock:
+            last = self.heartbeats.get(name)
+        return float('inf') if last is None else time.monotonic() - last
+
+    def state(self) -> SafetyView | None:
+        """The latest /safety/state."""
+        with self._lock:
+            return self.safety
+
+    def inverters_enabled(self) -> list[bool] | None:
+        """Per-inverter 'enabled' flag from the latest /drive/status (None if unknown)."""
+        with self._lock:
+            msg = self.drive_status
+        if msg is None:
+            return None
+        flags = []
+        for status in msg.status:
+            values = {kv.key: kv.value.strip().lower() for kv in status.values}
+            if 'enabled' not in values:
+                return None
+            flags.append(values['enabled'] in ('true', '1', 'yes'))
+        return flags
+
+    def call(self, service: str, timeout: float = 10.0) -> Trigger.Response:
+        """Call a std_srvs/Trigger service; raises TimeoutError."""
+        client = self.node.create_client(Trigger, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'service {service} not available after {timeout:g} s')
+            future = client.call_async(Trigger.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'service {service} did not answer in {timeout:g} s')
+                time.sleep(0.01)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+
+
+@dataclass
+class SessionResult:
+    """How a session ended."""
+
+    code: ExitCode = ExitCode.OK
+    reason: str = ''
+    trip_cause: str = ''
+    crashed: list[str] = field(default_factory=list)
+    exit_codes: dict[str, int] = field(default_factory=dict)
+    started_at: float | None = None     # monotonic time of the manoeuvre start
+    done_after: float | None = None     # manoeuvre length seen by the runner [s]
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+    def fail(self, code: ExitCode, reason: str) -> None:
+        """Record the first failure (later ones do not overwrite it)."""
+        if self.code == ExitCode.OK:
+            self.code, self.reason = code, reason
+
+
+class _StopSessionError(Exception):
+    """Internal: the session cannot continue (the result holds why)."""
+
+
+class GraphRunner:
+    """Start, supervise and stop the nodes of one session.
+
+    Parameters
+    ----------
+    plan : SessionPlan
+        Nodes and overrides.
+    profile : Path
+        The parameter file every node gets.
+    env : mapping or None
+        Environment of the node processes (default: this process's).
+    out : text stream
+        Where the runner writes its own lines (and the nodes' prefixed lines).
+    prefixes : mapping
+        Per node, a command prefix (``ros2 run --prefix`` semantics).
+    use_ros2_cli : bool or None
+        Force (True) or avoid (False) ``ros2 run``; None: use it where it exists.
+    startup_timeout : float > 0
+        Time for every node to send its heartbeat [s].
+    """
+
+    def __init__(self, plan: SessionPlan, profile: Path, env: Mapping[str, str] | None = None,
+                 out: TextIO | None = None, prefixes: Mapping[str, Sequence[str]] | None = None,
+                 use_ros2_cli: bool | None = None, startup_timeout: float = 90.0,
+                 quiet_nodes: bool = False) -> None:
+        self.plan = plan
+        self.profile = profile
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault('PYTHONUNBUFFERED', '1')
+        self.out = out or sys.stdout
+        self.prefixes = dict(prefixes or {})
+        self.use_ros2_cli = use_ros2_cli
+        self.startup_timeout = startup_timeout
+        self.quiet_nodes = quiet_nodes
+        self.processes: dict[str, GraphProcess] = {}
+        self.monitor: GraphMonitor | None = None
+        self.result = SessionResult()
+        self.interrupted = threading.Event()
+        self._stopping: set[str] = set()
+        self._second_interrupt = False
+        self._width = max(len(n) for n in plan.names)
+        self._print_lock = threading.Lock()
+        self._t0 = time.monotonic()
+
+    # -- output -------------------------------------------------------------------------
+
+    def say(self, text: str) -> None:
+        """Print one line of the runner's own."""
+        with self._print_lock:
+            print(f'[{"wmds run":<{self._width}}] {text}', file=self.out, flush=True)
+        self.result.events.append((time.monotonic(), text))
+
+    def _printer(self, name: str) -> Callable[[str], None]:
+        def show(line: str) -> None:
+            if self.quiet_nodes:
+                return
+            with self._print_lock:
+                print(f'[{name:<{self._width}}] {line}', file=self.out, flush=True)
+        return show
+
+    # -- the session --------------------------------------------------------------------
+
+    def run(self, duration: float = 0.0, done_timeout: float | None = None) -> SessionResult:
+        """Run the whole session (start, arm, play, stop in order); never raises on a fault.
+
+        Parameters
+        ----------
+        duration : float >= 0
+            Least session length from the manoeuvre start [s].
+        done_timeout : float or None
+            Longest wait for /vehicle/done after the start [s]; None: no limit.
+        """
+        try:
+            self.start()
+            self.wait_until_up()
+            self.arm()
+            self.play(duration, done_timeout)
+        except _StopSessionError:
+            pass
+        except Exception as exc:  # noqa: BLE001 - report it, then still stop in order
+            self.result.fail(ExitCode.FAILED, f'runner error: {type(exc).__name__}: {exc}')
+        finally:
+            self.shutdown()
+        return self.result
+
+    def start(self) -> None:
+        """Start the monitor and every node process, in the plan's order."""
+        self.monitor = GraphMonitor(int(self.env.get('ROS_DOMAIN_ID', '0') or 0))
+        for node in self.plan.nodes:
+            proc = GraphProcess(node.package, node.name, [self.profile], node.overrides,
+                                self.env, self._printer(node.name),
+                                prefix=self.prefixes.get(node.name, ()),
+                                use_ros2_cli=self.use_ros2_cli)
+            self.processes[node.name] = proc
+            proc.start()
+        how = 'ros2 run' if ros2_cli() and self.use_ros2_cli is not False else 'executables'
+        self.say(f'started {len(self.processes)} nodes ({how}): '
+                 f'{", ".join(self.processes)}; profile {self.profile}')
+
+    def check(self) -> None:
+        """Raise _StopSessionError when a node died, the watchdog tripped or Ctrl-C came."""
+        for name, proc in self.processes.items():
+            if name not in self._stopping and not proc.alive():
+                code = proc.returncode
+                self.result.crashed.append(name)
+                tail = '\n'.join(proc.lines[-15:])
+                self.say(f'node {name} exited with code {code} during the session; '
+                         f'its last output:\n{tail}')
+                self.result.fail(ExitCode.NODE_CRASHED, f'node {name} exited with code {code}')
+                raise _StopSessionError
+        view = self.monitor.state() if self.monitor else None
+        if view is not None and view.state == 'TRIPPED':
+            self.result.trip_cause = view.cause
+            self.say(f'watchdog TRIPPED: {view.cause}')
+            self.result.fail(ExitCode.TRIPPED, f'tripped: {view.cause}')
+            raise _StopSessionError
+        if self.interrupted.is_set():
+            self.say('interrupted: stopping the graph in order')
+            self.result.fail(ExitCode.INTERRUPTED, 'interrupted')
+            raise _StopSessionError
+
+    def _wait(self, condition: Callable[[], bool], timeout: float, what: str,
+              progress: Callable[[], str] | None = None) -> None:
+        deadline = time.monotonic() + timeout
+        next_progress = time.monotonic() + 10.0
+        while not condition():
+            self.check()
+            if time.monotonic() > deadline:
+                self.result.fail(ExitCode.FAILED, f'timed out after {timeout:g} s waiting for '
+                                 f'{what}')
+                self.say(self.result.reason)
+                raise _StopSessionError
+            if progress is not None and time.monotonic() > next_progress:
+                self.say(progress())
+                next_progress += 10.0
+            time.sleep(0.05)
+
+    def wait_until_up(self) -> None:
+        """Wait for every node's heartbeat and for the watchdog's state."""
+        assert self.monitor is not None
+        monitor = self.monitor
+
+        def missing() -> list[str]:
+            return [n for n in self.processes if monitor.heartbeat_age(n) > 1.0]
+
+        self._wait(lambda: not missing(), self.startup_timeout, 'the heartbeats',
+                   lambda: f'waiting for the heartbeats of {", ".join(missing())}')
+        self.say(f'every node is up ({len(self.processes)} heartbeats)')
+        if 'watchdog' in self.processes:
+            self._wait(lambda: (monitor.state() is not None and monitor.state().ready),
+                       30.0, 'the watchdog to be ready to arm',
+                       lambda: f'watchdog: {monitor.state().message if monitor.state() else "-"}')
+
+    def arm(self, timeout: float = 30.0) -> None:
+        """Arm the watchdog and wait until it is ARMED and the relay holds."""
+        assert self.monitor is not None
+        if 'watchdog' not in self.processes:
+            return
+        monitor = self.monitor
+        deadline = time.monotonic() + timeout
+        while True:
+            self.check()
+            response = monitor.call(topics.SRV_ARM, timeout=10.0)
+            if response.success:
+                break
+            if time.monotonic() > deadline:
+                self.result.fail(ExitCode.FAILED, f'arming refused: {response.message}')
+                self.say(self.result.reason)
+                raise _StopSessionError
+            self.say(f'arming refused, retrying: {response.message}')
+            time.sleep(1.0)
+        self._wait(lambda: monitor.state() is not None and monitor.state().state == 'ARMED',
+                   10.0, 'ARMED on /safety/state')
+        self._wait(lambda: monitor.relay_closed is True, 10.0,
+                   'the clamp relay to close (/safety/relay_closed)')
+        self.say('ARMED, relay closed')
+
+    def play(self, duration: float, done_timeout: float | None) -> None:
+        """Start the manoeuvre, wait for its end and for ``duration``."""
+        assert self.monitor is not None
+        monitor = self.monitor
+        response = monitor.call('/vehicle_input/start', timeout=10.0)
+        if not response.success:
+            self.result.fail(ExitCode.FAILED, f'vehicle_input refused to start: '
+                             f'{response.message}')
+            self.say(self.result.reason)
+            raise _StopSessionError
+        t0 = time.monotonic()
+        self.result.started_at = t0
+        self.say(f'manoeuvre started ({response.message or "ok"})')
+        tty = hasattr(self.out, 'isatty') and self.out.isatty()
+
+        def finished() -> bool:
+            if monitor.done and self.result.done_after is None:
+                self.result.done_after = time.monotonic() - t0
+                self.say(f'manoeuvre done after {self.result.done_after:.1f} s')
+            return monitor.done and time.monotonic() - t0 >= duration
+
+        def progress() -> str:
+            view = monitor.state()
+            return (f't = {time.monotonic() - t0:.0f} s of {max(duration, 0.0):g} s, '
+                    f'watchdog {view.state if view else "?"}'
+                    + ('' if monitor.done else ', manoeuvre running'))
+
+        self._wait(finished, float('inf') if done_timeout is None else done_timeout + duration,
+                   '/vehicle/done', progress if tty or duration > 30.0 else None)
+        self.say('session complete')
+
+    # -- shutdown -----------------------------------------------------------------------
+
+    def _trip_for_shutdown(self) -> None:
+        """Put the safety chain in its safe state: watchdog not ARMED, relay open."""
+        monitor = self.monitor
+        if monitor is None or 'watchdog' not in self.processes:
+            return
+        proc = self.processes['watchdog']
+        if not proc.alive():
+            return
+        view = monitor.state()
+        if view is not None and view.state == 'ARMED':
+            try:
+                response = monitor.call(topics.SRV_TRIP, timeout=5.0)
+                self.say(f'session end: watchdog tripped on request ({response.message})')
+            except TimeoutError as exc:
+                self.say(f'session end: could not trip the watchdog: {exc}')
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if monitor.safety_stop is True and monitor.relay_closed is not True:
+                break
+            time.sleep(0.05)
+        else:
+            self.say(f'warning: after the trip /safety/stop = {monitor.safety_stop}, '
+                     f'/safety/relay_closed = {monitor.relay_closed}')
+        # Give the bridge time to command zero torque and lock (it follows /safety/stop).
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:
+            enabled = monitor.inverters_enabled()
+            if enabled is None or not any(enabled):
+                break
+            time.sleep(0.05)
+        enabled = monitor.inverters_enabled()
+        if enabled is not None and any(enabled):
+            self.say(f'warning: inverters still enabled after the trip: {enabled}')
+        state = monitor.state()
+        self.say(f'safe state: watchdog {state.state if state else "?"}, relay '
+                 f'{"open" if monitor.relay_closed is not True else "CLOSED"}'
+                 + ('' if enabled is None else ', inverters locked' if not any(enabled)
+                    else ''))
+
+    def shutdown(self) -> None:
+        """Stop every node in STOP_ORDER; trip the watchdog after the chain is stopped."""
+        tripped = False
+        for name in self.plan.stop_order():
+            if name in ('can_bridge', 'watchdog', 'plant', 'recorder') and not tripped:
+                tripped = True
+                self._trip_for_shutdown()
+            proc = self.processes.get(name)
+            if proc is None:
+                continue
+            self._stopping.add(name)
+            was_alive = proc.alive()
+            hurry = self._second_interrupt
+            timeout = 2.0 if hurry else (30.0 if name == 'recorder' else 10.0)
+            code = proc.stop(timeout=timeout)
+            self.result.exit_codes[name] = code
+            if was_alive and code not in (0, -signal.SIGINT):
+                self.say(f'node {name} exited with code {code} when stopped')
+                if name not in self.result.crashed:
+                    self.result.crashed.append(name)
+                self.result.fail(ExitCode.NODE_CRASHED,
+                                 f'node {name} exited with code {code} when stopped')
+            elif was_alive:
+                self.say(f'stopped {name}')
+        if self.monitor is not None:
+            self.monitor.close()
+            self.monitor = None
+
+    def interrupt(self) -> None:
+        """Ctrl-C: stop the session in order (a second one shortens the waits)."""
+        if self.interrupted.is_set():
+            self._second_interrupt = True
+        self.interrupted.set()

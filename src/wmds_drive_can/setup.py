@@ -8,9 +8,11 @@ setup(
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name, ['package.xml', 'README.md']),
+        ('share/' + package_name + '/dbc', ['wmds_drive_can/dbc/bamocar_d3.dbc']),
     ],
     install_requires=['setuptools'],
+    package_data={package_name: ['dbc/*.dbc']},
     zip_safe=True,
     maintainer='WMDS developers',
     maintainer_email='wmds-dev@example.org',

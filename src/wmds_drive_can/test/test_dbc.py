@@ -1,0 +1,107 @@
+"""The shipped DBC file and the codec agree, frame by frame (cantools parses the file)."""
+
+import math
+from pathlib import Path
+
+import cantools
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import pytest
+from wmds_common.core.profiles import load_profile
+from wmds_drive_can.core import bamocar, dbc
+from wmds_drive_can.core.bamocar import Reg
+from wmds_drive_can.core.inverter_config import InverterConfig
+
+DBC_PATH = Path(__file__).resolve().parents[1] / 'wmds_drive_can' / 'dbc' / 'bamocar_d3.dbc'
+PROFILE = load_profile('prototype').for_node('can_bridge')
+CFG = InverterConfig.from_params(PROFILE)
+GEAR = PROFILE['gear_ratio']
+DB = cantools.database.load_file(str(DBC_PATH))
+
+
+def test_shipped_file_is_the_generated_one_of_the_prototype() -> None:
+    assert DBC_PATH.read_text() == dbc.dbc_text(CFG, GEAR), (
+        'bamocar_d3.dbc is stale: regenerate it with wmds_drive_can.core.dbc.dbc_text')
+
+
+def test_one_command_and_one_reply_message_per_inverter() -> None:
+    for inv in CFG.inverters:
+        cmd = DB.get_message_by_frame_id(inv.rx_id)
+        reply = DB.get_message_by_frame_id(inv.tx_id)
+        assert cmd.name == f'{inv.role.upper()}_CMD' and cmd.length == 5
+        assert reply.name == f'{inv.role.upper()}_REPLY' and reply.length == 6
+        assert cmd.is_multiplexed() and reply.is_multiplexed()
+    assert len(DB.messages) == 12
+
+
+def _value(reg: Reg) -> st.SearchStrategy[int]:
+    info = bamocar.REGISTERS[reg]
+    if info.signed:
+        limit = 2 ** (info.width - 1) - 1
+        return st.integers(-limit, limit)
+    return st.integers(0, 2 ** info.width - 1)
+
+
+@st.composite
+def frames(draw: st.DrawFn) -> tuple[int, bool, Reg, int]:
+    inv = draw(st.sampled_from(CFG.inverters))
+    is_reply = draw(st.booleans())
+    reg = draw(st.sampled_from(dbc.REPLY_REGS if is_reply else dbc.COMMAND_REGS))
+    return inv.index, is_reply, reg, draw(_value(reg))
+
+
+def _raw_signals(reg: Reg, value: int) -> dict[str, int]:
+    if reg == Reg.ERRORS:
+        return {'REGID': int(reg), 'ERRORS': value & 0xFFFF, 'WARNINGS': value >> 16}
+    return {'REGID': int(reg), reg.name: value}
+
+
+@settings(max_examples=300)
+@given(frames())
+def test_dbc_and_codec_agree_frame_by_frame(frame: tuple[int, bool, Reg, int]) -> None:
+    index, is_reply, reg, value = frame
+    inv = CFG.inverters[index]
+    message = DB.get_message_by_frame_id(inv.tx_id if is_reply else inv.rx_id)
+    data = (bamocar.encode_reply if is_reply else bamocar.encode_command)(reg, value)
+    # codec -> DBC
+    decoded = message.decode(data, decode_choices=False, scaling=False, allow_truncated=True)
+    assert decoded == _raw_signals(reg, value)
+    # DBC -> codec: the first DLC bytes are the codec's frame (stuff byte aside)
+    encoded = message.encode(_raw_signals(reg, value), scaling=False, strict=False)
+    body = len(data) - 1 if is_reply else len(data)
+    assert encoded[:body] == data[:body] and not any(encoded[body:])
+    decode = bamocar.decode_reply if is_reply else bamocar.decode_command
+    assert decode(encoded[:len(data)]).value == value
+
+
+@given(st.sampled_from(CFG.inverters), st.floats(-1.0, 1.0))
+def test_physical_scalings_agree_with_the_codec(inv: object, fraction: float) -> None:
+    steer = inv.is_steer  # type: ignore[attr-defined]
+    full = CFG.steer_torque_full_scale if steer else CFG.torque_full_scale
+    digits = bamocar.torque_to_digits(fraction * full, full)
+    reply = DB.get_message_by_frame_id(inv.tx_id)  # type: ignore[attr-defined]
+    phys = reply.decode(bamocar.encode_reply(Reg.TORQUE_ACTUAL, digits), allow_truncated=True)
+    assert phys['TORQUE_ACTUAL'] == pytest.approx(bamocar.digits_to_torque(digits, full))
+    speed = bamocar.rpm_to_digits(fraction * CFG.speed_max_rpm, CFG.speed_max_rpm)
+    phys = reply.decode(bamocar.encode_reply(Reg.ACTUAL_SPEED, speed), allow_truncated=True)
+    assert phys['ACTUAL_SPEED'] == pytest.approx(
+        bamocar.digits_to_rpm(speed, CFG.speed_max_rpm))
+    angle = fraction * 20.0
+    counts = bamocar.angle_to_counts(angle, CFG.position_counts_per_rev, GEAR)
+    phys = reply.decode(bamocar.encode_reply(Reg.ACTUAL_POSITION, counts),
+                        allow_truncated=True)
+    assert math.radians(phys['ACTUAL_POSITION']) == pytest.approx(
+        bamocar.counts_to_angle(counts, CFG.position_counts_per_rev, GEAR))
+
+
+def test_literal_frames_decode_as_bamocar_md_says() -> None:
+    cmd = DB.get_message_by_name('STEER_1_CMD')
+    assert cmd.decode(bytes.fromhex('510400'), allow_truncated=True) == {
+        'REGID': 'MODE', 'MODE': 'lock'}
+    assert cmd.decode(bytes.fromhex('3d30ff'), allow_truncated=True) == {
+        'REGID': 'READ_REQUEST', 'READ_REGISTER': 0x30, 'READ_PERIOD': 'stop'}
+    assert cmd.decode(bytes.fromhex('6e00000500'), allow_truncated=True) == {
+        'REGID': 'POSITION_SETPOINT', 'POSITION_SETPOINT': pytest.approx(360.0)}
+    reply = DB.get_message_by_name('TRACTION_2_REPLY')
+    assert reply.decode(bytes.fromhex('ebd44900'), allow_truncated=True) == {
+        'REGID': 'BUS_VOLTAGE', 'BUS_VOLTAGE': pytest.approx(600.0)}

@@ -400,18 +400,30 @@ class GraphRunner:
                  f'{", ".join(self.processes)}; profile {self.profile}')
 
     def check(self) -> None:
-        """Raise _StopSessionError when a node died, the watchdog tripped or Ctrl-C came."""
-        for name, proc in self.processes.items():
-            if name not in self._stopping and not proc.alive():
-                code = proc.returncode
-                self.result.crashed.append(name)
-                tail = '\n'.join(proc.lines[-15:])
-                self.say(f'node {name} exited with code {code} during the session; '
-                         f'its last output:\n{tail}')
-                self.result.fail(ExitCode.NODE_CRASHED, f'node {name} exited with code {code}')
-                raise _StopSessionError
+        """Raise _StopSessionError when a node died, the watchdog tripped or Ctrl-C came.
+
+        A dead node is named first: it is the cause, a trip it led to (lost
+        heartbeat) the consequence.
+        """
         view = self.monitor.state() if self.monitor else None
-        if view is not None and view.state == 'TRIPPED':
+        tripped = view is not None and view.state == 'TRIPPED'
+        if tripped:
+            time.sleep(0.2)  # a crash that caused the trip: let its exit be seen
+        dead = [n for n, p in self.processes.items() if n not in self._stopping and not p.alive()]
+        for name in dead:
+            proc = self.processes[name]
+            self.result.crashed.append(name)
+            tail = '\n'.join(proc.lines[-15:])
+            self.say(f'node {name} exited with code {proc.returncode} during the session; '
+                     f'its last output:\n{tail}')
+        if dead:
+            codes = ', '.join(f'{n} (exit code {self.processes[n].returncode})' for n in dead)
+            self.result.fail(ExitCode.NODE_CRASHED, f'node crashed: {codes}')
+            if tripped:
+                self.result.trip_cause = view.cause
+                self.say(f'watchdog TRIPPED: {view.cause}')
+            raise _StopSessionError
+        if tripped:
             self.result.trip_cause = view.cause
             self.say(f'watchdog TRIPPED: {view.cause}')
             self.result.fail(ExitCode.TRIPPED, f'tripped: {view.cause}')

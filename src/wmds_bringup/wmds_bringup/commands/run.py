@@ -114,7 +114,7 @@ def lp_tuning_for(maneuver: str, scaling: float) -> tuple[float, float] | None:
 
 #: Parameter names of other nodes the runner sets (their packages' READMEs).
 RECORDER_PATH_PARAM = 'path'
-WATCHDOG_EXPECTED_PARAM: str | None = None
+WATCHDOG_EXPECTED_PARAM: str | None = 'expected_nodes'
 
 
 def build_session(args: argparse.Namespace) -> tuple[Any, Path]:

@@ -1,0 +1,59 @@
+"""``wmds demo --out DIR``: a T-junction session on the simulated plant, with bag and report.
+
+The whole graph runs as ``wmds run`` starts it (the simulated plant, the motion
+control in ``dynCLC``, the manoeuvre's low-pass tuning), records
+``DIR/session.mcap`` and writes ``DIR/report/`` (summary.json, report.md, PNG
+figures). The session lasts ``--duration`` seconds from the manoeuvre start
+(default 40 s: the T-junction itself is over after about 8.5 s, the rest shows
+the washout bringing the base back towards the origin).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options: ``--out`` and those of ``wmds run``."""
+    from .run import add_session_arguments
+    parser.add_argument('--out', type=Path, default=Path('out/demo'), metavar='DIR',
+                        help='folder for session.mcap and report/ (default: out/demo)')
+    add_session_arguments(parser, maneuver='t_junction', setup='dynCLC')
+    parser.set_defaults(duration=40.0, quiet=True)
+    parser.add_argument('--verbose', dest='quiet', action='store_false',
+                        help="print the nodes' output too")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the demo session and its report; print where they are."""
+    import json
+
+    from .run import execute
+    out = Path(args.out).absolute()
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / 'session.mcap'
+    if bag.exists():
+        bag.unlink()  # a demo session is always a fresh one
+    args.record = bag
+    report = out / 'report'
+    code = execute(args, report=report)
+    summary = report / 'summary.json'
+    print()
+    print(f'session bag : {bag}' + ('' if bag.is_file() else '  (missing)'))
+    print(f'report      : {report / "report.md"}'
+          + ('' if (report / 'report.md').is_file() else '  (missing)'))
+    if summary.is_file():
+        figures = sorted(p.name for p in report.glob('*.png'))
+        print(f'figures     : {len(figures)} PNG in {report}')
+        data = json.loads(summary.read_text())
+        keys = ('duration_s', 'displacement_max_m', 'velocity_max_mps', 'accel_max_mps2',
+                'accel_error_x_q99_mps2', 'accel_error_y_q99_mps2',
+                'latency_input_to_can_p99_ms', 'trip_cause')
+        for key in keys:
+            if key in data:
+                value = data[key]
+                text = f'{value:.3f}' if isinstance(value, float) else str(value)
+                print(f'  {key:<30} {text}')
+    print('demo ' + ('finished' if code == 0 else f'FAILED (exit code {code})'))
+    return code

@@ -1,0 +1,629 @@
+"""The motion control: from the CG demand to wheel torques and steer angles (method.md §3).
+
+- :class:`MotionController`: the step object of the node. Each step takes the
+  MCA's reference (a_x, a_y, ψ̈ in `DS`) and the measured state, and returns a
+  :class:`MotionResult` (steer angles, steer-rate and wheel-speed feed-forward,
+  wheel torques, loads, friction demand, slip angles, limit flags).
+- :func:`plan_drive`: the same computation for a whole drive at once (vectorised),
+  for the offline requirement analysis, where the base follows its demand exactly
+  (desired state = measured state, no acceleration error).
+- :func:`limit_messages`: the diagnostic sentence for every active limit.
+
+Desired state (method.md §3 e). The reference accelerations are integrated, in
+the earth frame `E`, to the desired velocity and yaw rate of the base; every step
+they are pulled towards the measured state by a first-order lag with time
+constant ``desired_state_time_constant`` (τ): x_d += (1 − exp(−dt/τ))·(x − x_d).
+The steer angles come from this desired state. It starts from the measured state,
+and restarts from it after a gap longer than ``max_step``.
+
+PI loop (method.md §3 g, closed-loop set-ups). e = (a_x, a_y, ψ̈)_ref − measured;
+I += KI·e·dt; demand = ref + KP·e + I. Anti-windup: (1) conditional integration:
+while the previous demand was cut by a limit (friction, wheel lift, torque), a
+component does not integrate in the direction that would push the demand further
+into the limit; (2) clamping: |I_j| <= ``pi_integrator_limit_*``. The measured
+yaw acceleration comes from the measured yaw rate through
+:class:`YawAccelEstimator`.
+
+Torques (method.md §3 f, [9]). T_i = r_w·F_w,i·e(δ_i), the force demand projected
+on the commanded wheel axis e(δ_i) = (cos δ_i, sin δ_i); with the dynamic model
+δ_i = δ_travel + α_i and this is r_w·|F|·cos(ρ − δ_travel − α). A wheel rolling
+backwards (axis flipped by π) gets the negated torque this way. If any |T_i|
+exceeds ``wheel_torque_max``, all three torques are scaled by one factor (their
+ratios kept) and the flag is raised.
+"""
+
+from __future__ import annotations  # noqa: I001 (flake8 google order: names case-insensitive)
+
+from dataclasses import dataclass
+import enum
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from wmds_common.core.vehicle import VehicleParams
+
+from .allocation import allocate, Geometry
+from .config import MotionControlConfig, Setup
+from .steering import (hub_accelerations, hub_velocities, rate_limit_series, steer_targets,
+                       travel_direction_rate, unwrap_series, unwrap_step, wrap_half_turn)
+
+__all__ = ['Level', 'LimitFlags', 'LimitMessage', 'MeasuredState', 'MotionResult',
+           'MotionController', 'YawAccelEstimator', 'DrivePlan', 'plan_drive',
+           'limit_messages', 'wheel_tasks']
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class Level(enum.IntEnum):
+    """Severity of a limit (the values of diagnostic_msgs' levels)."""
+
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True, slots=True)
+class LimitFlags:
+    """Which limits acted in one step, with the values that broke them.
+
+    Attributes
+    ----------
+    wheel_lift : bool
+        The demand would have lifted a wheel (ERROR); it was limited.
+    friction_limited : bool
+        The demand was scaled to keep every friction demand <= μ_max (WARN).
+    torque_limited : bool
+        The torques were scaled to ``wheel_torque_max`` (WARN).
+    steer_rate_limited : bool
+        A steer angle was cut by ``steer_rate_max`` (WARN).
+    integrator_clamped : bool
+        A PI integrator sits at its clamp (WARN).
+    demand_scale : float
+        Factor applied to the demand (a_x, a_y, ψ̈) [-].
+    min_load_demand : float
+        Lowest wheel load of the unlimited demand [N].
+    friction_demand : float
+        Highest friction demand of the unlimited demand [-].
+    torque_demand : float
+        Largest |T_i| before the torque limit [N m].
+    steer_rate_demand : float
+        Largest steer rate asked for before the rate limit [rad/s].
+    """
+
+    wheel_lift: bool = False
+    friction_limited: bool = False
+    torque_limited: bool = False
+    steer_rate_limited: bool = False
+    integrator_clamped: bool = False
+    demand_scale: float = 1.0
+    min_load_demand: float = math.nan
+    friction_demand: float = 0.0
+    torque_demand: float = 0.0
+    steer_rate_demand: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        """True when any limit acted."""
+        return (self.wheel_lift or self.friction_limited or self.torque_limited
+                or self.steer_rate_limited or self.integrator_clamped)
+
+
+@dataclass(frozen=True, slots=True)
+class LimitMessage:
+    """One active limit for /diagnostics: condition key, level and the sentence."""
+
+    key: str
+    level: Level
+    text: str
+
+
+#: Condition keys of :func:`limit_messages`, for a node that clears them.
+LIMIT_KEYS = ('wheel_lift', 'friction_limit', 'torque_limit', 'steer_rate_limit',
+              'integrator_clamp')
+
+
+def limit_messages(flags: LimitFlags, vehicle: VehicleParams, config: MotionControlConfig
+                   ) -> list[LimitMessage]:
+    """Sentences naming the quantity, its value with unit and the rule, per active limit."""
+    out: list[LimitMessage] = []
+    if flags.wheel_lift:
+        out.append(LimitMessage('wheel_lift', Level.ERROR, (
+            f'wheel load {flags.min_load_demand:.0f} N <= 0: the demand would lift a wheel '
+            f'(rollover); demand scaled by {flags.demand_scale:.3f}')))
+    if flags.friction_limited and not flags.wheel_lift:
+        out.append(LimitMessage('friction_limit', Level.WARN, (
+            f'friction demand {flags.friction_demand:.3f} > mu_max = {vehicle.mu_max:g}: '
+            f'demand scaled by {flags.demand_scale:.3f}, direction kept')))
+    if flags.torque_limited:
+        out.append(LimitMessage('torque_limit', Level.WARN, (
+            f'wheel torque {flags.torque_demand:.0f} N m > wheel_torque_max = '
+            f'{vehicle.wheel_torque_max:g} N m: the three torques scaled to the limit')))
+    if flags.steer_rate_limited:
+        out.append(LimitMessage('steer_rate_limit', Level.WARN, (
+            f'steer rate {flags.steer_rate_demand:.1f} rad/s > steer_rate_max = '
+            f'{config.steer_rate_max:g} rad/s: steer command rate-limited')))
+    if flags.integrator_clamped:
+        out.append(LimitMessage('integrator_clamp', Level.WARN, (
+            'PI integrator at its clamp (pi_integrator_limit_translation = '
+            f'{config.integrator_limit[0]:g} m/s², pi_integrator_limit_yaw = '
+            f'{config.integrator_limit[2]:g} rad/s²): the acceleration error persists')))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class MeasuredState:
+    """The measured base state used by one step.
+
+    Attributes
+    ----------
+    velocity_x, velocity_y : float
+        Velocity of the CG in `DS` [m/s].
+    yaw_rate : float
+        ψ̇ [rad/s].
+    yaw : float
+        ψ in `E` [rad].
+    accel_x, accel_y : float
+        Measured acceleration in `DS` [m/s²] (closed loop).
+    yaw_accel : float
+        Measured (estimated) yaw acceleration [rad/s²] (closed loop).
+    """
+
+    velocity_x: float = 0.0
+    velocity_y: float = 0.0
+    yaw_rate: float = 0.0
+    yaw: float = 0.0
+    accel_x: float = 0.0
+    accel_y: float = 0.0
+    yaw_accel: float = 0.0
+
+    def finite(self) -> bool:
+        """True when every field is a finite number."""
+        values = (self.velocity_x, self.velocity_y, self.yaw_rate, self.yaw, self.accel_x,
+                  self.accel_y, self.yaw_accel)
+        return all(math.isfinite(x) for x in values)
+
+
+@dataclass(frozen=True, slots=True)
+class MotionResult:
+    """Output of one :meth:`MotionController.step`; arrays have one entry per wheel.
+
+    Attributes
+    ----------
+    steer_angle : ndarray, shape (3,)
+        Commanded continuous steer angles δ_i [rad].
+    steer_rate : ndarray, shape (3,)
+        Steer-rate feed-forward [rad/s].
+    wheel_torque : ndarray, shape (3,)
+        Traction torques T_i [N m].
+    wheel_speed : ndarray, shape (3,)
+        Wheel-speed feed-forward ω_i = v_long,i / r_w [rad/s].
+    wheel_load : ndarray, shape (3,)
+        F_z,i [N].
+    friction : ndarray, shape (3,)
+        μ_i [-].
+    slip_angle : ndarray, shape (3,)
+        α_i [rad].
+    wheel_force : ndarray, shape (3, 2)
+        F_w,i in `DS` [N].
+    demand : ndarray, shape (3,)
+        (a_x, a_y, ψ̈) distributed after the PI and the limits [m/s², rad/s²].
+    correction : ndarray, shape (3,)
+        PI output KP·e + I [m/s², rad/s²].
+    error : ndarray, shape (3,)
+        Reference minus measured acceleration [m/s², rad/s²] (zero in open loop).
+    desired_velocity : ndarray, shape (2,)
+        Desired velocity in `DS` [m/s].
+    desired_yaw_rate : float
+        [rad/s].
+    backward : ndarray of bool, shape (3,)
+        The wheel rolls backwards (its axis points against its travel).
+    flags : LimitFlags
+    """
+
+    steer_angle: FloatArray
+    steer_rate: FloatArray
+    wheel_torque: FloatArray
+    wheel_speed: FloatArray
+    wheel_load: FloatArray
+    friction: FloatArray
+    slip_angle: FloatArray
+    wheel_force: FloatArray
+    demand: FloatArray
+    correction: FloatArray
+    error: FloatArray
+    desired_velocity: FloatArray
+    desired_yaw_rate: float
+    backward: BoolArray
+    flags: LimitFlags
+
+
+class YawAccelEstimator:
+    """Yaw acceleration from the measured yaw rate: a filtered differentiator.
+
+    ψ̈_raw = (ψ̇_k − ψ̇_k−1)/dt, then a first-order low-pass with time constant τ,
+    discretised exactly: y += (1 − exp(−dt/τ))·(ψ̈_raw − y) (τ = 0: no filter).
+    Its delay is about τ + dt/2. Samples with a non-increasing time are ignored;
+    after a gap longer than ``max_gap`` it restarts (output 0).
+
+    Parameters
+    ----------
+    time_constant : float >= 0
+        τ [s].
+    max_gap : float > 0
+        [s].
+    """
+
+    def __init__(self, time_constant: float, max_gap: float = 0.1) -> None:
+        self.time_constant = time_constant
+        self.max_gap = max_gap
+        self._t: float | None = None
+        self._rate = 0.0
+        self.value = 0.0
+
+    def reset(self) -> None:
+        """Forget the history."""
+        self._t = None
+        self.value = 0.0
+
+    def update(self, t: float, yaw_rate: float) -> float:
+        """Add the sample (t [s], ψ̇ [rad/s]); return the estimate [rad/s²]."""
+        if self._t is None or t - self._t > self.max_gap:
+            self._t, self._rate, self.value = t, yaw_rate, 0.0
+            return self.value
+        dt = t - self._t
+        if dt <= 0.0:
+            return self.value
+        raw = (yaw_rate - self._rate) / dt
+        k = 1.0 if self.time_constant <= 0.0 else -math.expm1(-dt / self.time_constant)
+        self.value += k * (raw - self.value)
+        self._t, self._rate = t, yaw_rate
+        return self.value
+
+
+def wheel_tasks(forces: ArrayLike, steer_angle: ArrayLike, hub_velocity: ArrayLike,
+                wheel_radius: float, torque_max: float
+                ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+    """Traction torques and wheel speeds for commanded steer angles (vectorised).
+
+    Parameters
+    ----------
+    forces : array_like, shape (..., 3, 2)
+        F_w,i in `DS` [N].
+    steer_angle : array_like, shape (..., 3)
+        δ_i [rad].
+    hub_velocity : array_like, shape (..., 3, 2)
+        [m/s].
+    wheel_radius : float > 0
+        r_w [m].
+    torque_max : float >= 0
+        Limit of |T_i| [N m].
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 3)
+        T_i after the limit [N m].
+    speed : ndarray, shape (..., 3)
+        ω_i [rad/s].
+    torque_demand : ndarray, shape (...)
+        max |T_i| before the limit [N m].
+    limited : ndarray of bool, shape (...)
+        The limit acted.
+    """
+    f = np.asarray(forces, dtype=np.float64)
+    d = np.asarray(steer_angle, dtype=np.float64)
+    v = np.asarray(hub_velocity, dtype=np.float64)
+    c, s = np.cos(d), np.sin(d)
+    torque = wheel_radius * (f[..., 0] * c + f[..., 1] * s)
+    speed = (v[..., 0] * c + v[..., 1] * s) / wheel_radius
+    demand = np.max(np.abs(torque), axis=-1)
+    limited = demand > torque_max
+    with np.errstate(divide='ignore', invalid='ignore'):
+        factor = np.where(limited, torque_max / demand, 1.0)
+    return torque * factor[..., None], speed, demand, limited
+
+
+def _rotate(x: float, y: float, angle: float) -> tuple[float, float]:
+    c, s = math.cos(angle), math.sin(angle)
+    return c * x - s * y, s * x + c * y
+
+
+class MotionController:
+    """The step object of the motion control (method.md §3); see the module notes.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        Geometry, mass, inertias and limits.
+    config : MotionControlConfig
+        Set-up, tire model, PI and limits.
+    initial_steer : array_like, shape (3,)
+        Steer angles the wheels stand at [rad].
+    """
+
+    def __init__(self, vehicle: VehicleParams, config: MotionControlConfig,
+                 initial_steer: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+        self.vehicle = vehicle
+        self.geometry = Geometry.from_vehicle(vehicle)
+        self.config = config
+        self._steer = np.array(initial_steer, dtype=np.float64)
+        self._alpha = np.zeros(3)
+        self._moving = np.zeros(3, dtype=bool)
+        self._integral = np.zeros(3)
+        self._ki = np.array(config.ki)
+        self._kp = np.array(config.kp)
+        self._ilim = np.array(config.integrator_limit)
+        self._last_demand = np.zeros(3)
+        self._last_limited = False
+        self._ref = np.zeros(3)
+        self._meas = np.zeros(3)
+        self._t: float | None = None
+        self._vd_e = np.zeros(2)
+        self._rd = 0.0
+        self._ref_e = np.zeros(2)
+        self._ref_yaw = 0.0
+
+    @property
+    def setup(self) -> Setup:
+        """The active set-up."""
+        return self.config.setup
+
+    @property
+    def steer_angle(self) -> FloatArray:
+        """The last commanded steer angles (a copy) [rad]."""
+        return self._steer.copy()
+
+    @property
+    def integral(self) -> FloatArray:
+        """The PI integrators (a copy) [m/s², m/s², rad/s²]."""
+        return self._integral.copy()
+
+    def set_config(self, config: MotionControlConfig) -> None:
+        """Use another configuration from the next step on (the state is kept)."""
+        self.config = config
+        self._ki[:] = config.ki
+        self._kp[:] = config.kp
+        self._ilim[:] = config.integrator_limit
+        if not config.setup.closed_loop:
+            self.reset_integrators()
+
+    def reset_integrators(self) -> None:
+        """Zero the PI integrators (while stopped, after a set-up change)."""
+        self._integral[:] = 0.0
+        self._last_limited = False
+
+    def reset(self) -> None:
+        """Restart: integrators zero, desired state taken from the next measurement.
+
+        The steer angles are kept: the wheels stay where they are.
+        """
+        self.reset_integrators()
+        self._t = None
+        self._moving[:] = False
+        self._alpha[:] = 0.0
+
+    def step(self, t: float, reference: ArrayLike, state: MeasuredState) -> MotionResult:
+        """Compute the wheel tasks for one demand.
+
+        Parameters
+        ----------
+        t : float
+            Time of the demand [s] (the stamp of the input it was computed from).
+        reference : array_like, shape (3,)
+            (a_x, a_y, ψ̈) reference of the MCA in `DS` [m/s², m/s², rad/s²].
+        state : MeasuredState
+            The measured base state.
+
+        Returns
+        -------
+        MotionResult
+
+        Raises
+        ------
+        ValueError
+            Non-finite input, or ``t`` earlier than the previous step's.
+        """
+        cfg = self.config
+        ref = self._ref
+        ref[:] = reference
+        if not (np.all(np.isfinite(ref)) and state.finite() and math.isfinite(t)):
+            raise ValueError('motion control input is not finite (NaN or inf in the '
+                             'reference or the measured state)')
+        if self._t is not None and t < self._t:
+            raise ValueError(f'demand time {t:.6f} s is before the previous one '
+                             f'{self._t:.6f} s')
+        psi = state.yaw
+        v_me = _rotate(state.velocity_x, state.velocity_y, psi)
+        dt = 0.0 if self._t is None else t - self._t
+        if self._t is None or dt > cfg.max_step:
+            self._vd_e[:] = v_me
+            self._rd = state.yaw_rate
+            if self._t is not None:
+                self.reset_integrators()
+            dt = 0.0
+        elif dt > 0.0:
+            self._vd_e += self._ref_e * dt
+            self._rd += self._ref_yaw * dt
+            k = -math.expm1(-dt / cfg.desired_state_time_constant)
+            self._vd_e[0] += k * (v_me[0] - self._vd_e[0])
+            self._vd_e[1] += k * (v_me[1] - self._vd_e[1])
+            self._rd += k * (state.yaw_rate - self._rd)
+        self._t = t
+        self._ref_e[:] = _rotate(ref[0], ref[1], psi)
+        self._ref_yaw = float(ref[2])
+        vd = np.array(_rotate(self._vd_e[0], self._vd_e[1], -psi))
+        rd = self._rd
+
+        # PI on the accelerations.
+        meas = self._meas
+        meas[:] = (state.accel_x, state.accel_y, state.yaw_accel)
+        clamped = False
+        if cfg.setup.closed_loop:
+            error = ref - meas
+            if dt > 0.0:
+                grow = self._ki * error * dt
+                if self._last_limited:
+                    grow = np.where(grow * self._last_demand > 0.0, 0.0, grow)
+                self._integral += grow
+                clamped = bool(np.any(np.abs(self._integral) > self._ilim))
+                np.clip(self._integral, -self._ilim, self._ilim, out=self._integral)
+            correction = self._kp * error + self._integral
+        else:
+            error = np.zeros(3)
+            correction = np.zeros(3)
+        demand = ref + correction
+
+        alloc = allocate(demand[:2], demand[2], self.geometry, self.vehicle.mu_max,
+                         cfg.min_wheel_load_fraction)
+        hub = hub_velocities(vd, rd, self.geometry)
+        targets = steer_targets(hub, alloc.forces,
+                                cfg.cornering_stiffness if cfg.setup.dynamic else None,
+                                cfg.standstill_speed, cfg.standstill_force)
+        step_dt = dt if dt > 0.0 else cfg.max_step
+        max_change = cfg.steer_rate_max * step_dt
+        previous = self._steer.copy()
+        wanted = np.where(targets.hold, 0.0, wrap_half_turn(targets.angle - previous))
+        steer, rate_limited = unwrap_step(targets.angle, targets.hold, previous, max_change)
+
+        hub_acc = hub_accelerations(ref[:2], vd, rd, ref[2], self.geometry)
+        rate = travel_direction_rate(hub, hub_acc, targets.moving)
+        if dt > 0.0:
+            both = targets.moving & self._moving
+            rate = rate + np.where(both, (targets.slip_angle - self._alpha) / dt, 0.0)
+            rate = np.where(rate_limited, (steer - previous) / dt, rate)
+        rate = np.clip(rate, -cfg.steer_rate_max, cfg.steer_rate_max)
+
+        torque, speed, torque_demand, torque_limited = wheel_tasks(
+            alloc.forces, steer, hub, self.vehicle.wheel_radius, self.vehicle.wheel_torque_max)
+        backward = targets.moving & (np.cos(steer - targets.travel) < 0.0)
+
+        self._steer[:] = steer
+        self._alpha[:] = targets.slip_angle
+        self._moving[:] = targets.moving
+        applied = np.array([alloc.accel[0], alloc.accel[1], float(alloc.yaw_accel)])
+        self._last_demand[:] = demand
+        self._last_limited = bool(alloc.friction_limited) or bool(torque_limited)
+
+        flags = LimitFlags(
+            wheel_lift=bool(alloc.wheel_lift), friction_limited=bool(alloc.friction_limited),
+            torque_limited=bool(torque_limited), steer_rate_limited=bool(np.any(rate_limited)),
+            integrator_clamped=clamped, demand_scale=float(alloc.scale),
+            min_load_demand=float(alloc.min_load_demand),
+            friction_demand=float(alloc.friction_demand_max),
+            torque_demand=float(torque_demand),
+            steer_rate_demand=float(np.max(np.abs(wanted))) / step_dt)
+        return MotionResult(
+            steer_angle=steer, steer_rate=rate, wheel_torque=torque, wheel_speed=speed,
+            wheel_load=alloc.loads, friction=alloc.friction, slip_angle=targets.slip_angle,
+            wheel_force=alloc.forces, demand=applied, correction=correction, error=error,
+            desired_velocity=vd, desired_yaw_rate=rd, backward=backward, flags=flags)
+
+
+@dataclass(frozen=True, slots=True)
+class DrivePlan:
+    """Wheel tasks of a whole drive (:func:`plan_drive`); N samples, 3 wheels.
+
+    Attributes
+    ----------
+    steer_angle, steer_rate, wheel_torque, wheel_speed : ndarray, shape (N, 3)
+        As in :class:`MotionResult` [rad], [rad/s], [N m], [rad/s].
+    wheel_load, friction, slip_angle : ndarray, shape (N, 3)
+        [N], [-], [rad].
+    wheel_force : ndarray, shape (N, 3, 2)
+        [N].
+    hub_velocity : ndarray, shape (N, 3, 2)
+        [m/s].
+    demand_scale : ndarray, shape (N,)
+        [-].
+    wheel_lift, friction_limited, torque_limited : ndarray of bool, shape (N,)
+    steer_rate_limited : ndarray of bool, shape (N, 3)
+    """
+
+    steer_angle: FloatArray
+    steer_rate: FloatArray
+    wheel_torque: FloatArray
+    wheel_speed: FloatArray
+    wheel_load: FloatArray
+    friction: FloatArray
+    slip_angle: FloatArray
+    wheel_force: FloatArray
+    hub_velocity: FloatArray
+    demand_scale: FloatArray
+    wheel_lift: BoolArray
+    friction_limited: BoolArray
+    torque_limited: BoolArray
+    steer_rate_limited: BoolArray
+
+
+def plan_drive(reference: ArrayLike, velocity: ArrayLike, yaw_rate: ArrayLike, dt: float,
+               vehicle: VehicleParams, config: MotionControlConfig,
+               initial_steer: ArrayLike = (0.0, 0.0, 0.0)) -> DrivePlan:
+    """Wheel tasks of a whole drive at once, the base following its demand exactly.
+
+    The offline requirement analysis: the measured state is the ideal integration
+    of the reference, so the desired state equals it and the acceleration errors
+    are zero (open and closed loop give the same result). The result equals
+    :class:`MotionController` stepped over the same samples (tested); the steer-rate
+    limit is evaluated step by step only when it acts somewhere.
+
+    Parameters
+    ----------
+    reference : array_like, shape (N, 3)
+        (a_x, a_y, ψ̈) in `DS` [m/s², m/s², rad/s²].
+    velocity : array_like, shape (N, 2)
+        Base velocity in `DS` at each sample [m/s].
+    yaw_rate : array_like, shape (N,)
+        [rad/s].
+    dt : float > 0
+        Sample interval [s].
+    vehicle : VehicleParams
+    config : MotionControlConfig
+    initial_steer : array_like, shape (3,)
+        [rad].
+
+    Returns
+    -------
+    DrivePlan
+    """
+    ref = np.asarray(reference, dtype=np.float64)
+    v = np.asarray(velocity, dtype=np.float64)
+    r = np.asarray(yaw_rate, dtype=np.float64)
+    n = ref.shape[0]
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(r))):
+        raise ValueError('base state is not finite')
+    geometry = Geometry.from_vehicle(vehicle)
+    init = np.asarray(initial_steer, dtype=np.float64)
+    alloc = allocate(ref[:, :2], ref[:, 2], geometry, vehicle.mu_max,
+                     config.min_wheel_load_fraction)
+    hub = hub_velocities(v, r, geometry)
+    targets = steer_targets(hub, alloc.forces,
+                            config.cornering_stiffness if config.setup.dynamic else None,
+                            config.standstill_speed, config.standstill_force)
+    max_change = np.full(n, config.steer_rate_max * dt)
+    if n:
+        max_change[0] = config.steer_rate_max * config.max_step
+    steer = unwrap_series(targets.angle, targets.hold, init)
+    previous = np.concatenate([init[None, :], steer[:-1]], axis=0)
+    if np.any(np.abs(steer - previous) > max_change[:, None]):
+        steer, rate_limited = rate_limit_series(targets.angle, targets.hold, init, max_change)
+        previous = np.concatenate([init[None, :], steer[:-1]], axis=0)
+    else:
+        rate_limited = np.zeros(steer.shape, dtype=bool)
+    hub_acc = hub_accelerations(ref[:, :2], v, r, ref[:, 2], geometry)
+    rate = travel_direction_rate(hub, hub_acc, targets.moving)
+    moving_prev = np.concatenate([np.zeros((1, 3), dtype=bool), targets.moving[:-1]], axis=0)
+    alpha_prev = np.concatenate([np.zeros((1, 3)), targets.slip_angle[:-1]], axis=0)
+    diff_rate = np.where(moving_prev & targets.moving, (targets.slip_angle - alpha_prev) / dt,
+                         0.0)
+    diff_rate[0] = 0.0
+    rate = rate + diff_rate
+    limited_rate = np.where(rate_limited, (steer - previous) / dt, rate)
+    limited_rate[0] = np.where(rate_limited[0], rate[0], limited_rate[0])
+    rate = np.clip(limited_rate, -config.steer_rate_max, config.steer_rate_max)
+    torque, speed, _, torque_limited = wheel_tasks(
+        alloc.forces, steer, hub, vehicle.wheel_radius, vehicle.wheel_torque_max)
+    return DrivePlan(steer_angle=steer, steer_rate=rate, wheel_torque=torque, wheel_speed=speed,
+                     wheel_load=alloc.loads, friction=alloc.friction,
+                     slip_angle=targets.slip_angle, wheel_force=alloc.forces, hub_velocity=hub,
+                     demand_scale=alloc.scale, wheel_lift=alloc.wheel_lift,
+                     friction_limited=alloc.friction_limited, torque_limited=torque_limited,
+                     steer_rate_limited=rate_limited)

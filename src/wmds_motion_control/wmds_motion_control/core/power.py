@@ -1,0 +1,187 @@
+"""Power and energy of the drive units and the battery (method.md §4, [10]).
+
+Pure functions on arrays (a whole drive at once) and a small stateful
+:class:`PowerMeter` for a node that wants the figures step by step. Both give the
+same numbers for the same series.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ['traction_power', 'steer_rates', 'steer_power', 'battery_power', 'energy',
+           'PowerSeries', 'power_series', 'PowerMeter']
+
+FloatArray = NDArray[np.float64]
+
+
+def traction_power(wheel_torque: ArrayLike, wheel_speed: ArrayLike) -> FloatArray:
+    """P_traction,i = v_long,i·F_long,i = T_i·ω_i (ω_i = v_long,i / r_w) [W]."""
+    return np.asarray(wheel_torque, dtype=np.float64) * np.asarray(wheel_speed, dtype=np.float64)
+
+
+def steer_rates(steer_angle: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Steer rate and acceleration of commanded angles by backward differences.
+
+    δ̇_k = (δ_k − δ_k−1)/dt and δ̈_k = (δ̇_k − δ̇_k−1)/dt, both zero before the first
+    sample (the wheels stand still before the drive). For step inputs the steer
+    power therefore scales with 1/dt³: report ``dt`` with it.
+
+    Parameters
+    ----------
+    steer_angle : array_like, shape (N, 3)
+        Continuous steer angles [rad].
+    dt : float > 0
+        Sample interval [s].
+
+    Returns
+    -------
+    rate : ndarray, shape (N, 3)
+        [rad/s].
+    accel : ndarray, shape (N, 3)
+        [rad/s²].
+    """
+    d = np.asarray(steer_angle, dtype=np.float64)
+    rate = np.diff(d, axis=0, prepend=d[:1]) / dt
+    acc = np.diff(rate, axis=0, prepend=np.zeros_like(rate[:1])) / dt
+    return rate, acc
+
+
+def steer_power(steer_rate: ArrayLike, steer_accel: ArrayLike, steer_inertia: float
+                ) -> FloatArray:
+    """P_steer,i = δ̇_i·δ̈_i·Θ_steer (inertia only, the drill moment is ignored) [W]."""
+    return (np.asarray(steer_rate, dtype=np.float64) * np.asarray(steer_accel, dtype=np.float64)
+            * steer_inertia)
+
+
+def battery_power(power: ArrayLike, efficiency: float = 0.8, power_min: float = -29000.0
+                  ) -> FloatArray:
+    """Battery power P_in of [10] from the mechanical power P [W].
+
+    P/η for P > 0 (drawing), max(P·η, P_min) for P <= 0 (recuperating, at most
+    |P_min| into the battery). [10] writes the limit as "P_min for P < P_min"; read
+    literally that jumps from P_min·η to P_min at P = P_min. We apply P_min, the
+    maximum recuperation, to the battery side, which is continuous; the two readings
+    differ only for P_min/η < P < P_min.
+
+    Examples
+    --------
+    >>> battery_power([8000.0, -10000.0, -50000.0]).tolist()
+    [10000.0, -8000.0, -29000.0]
+    """
+    p = np.asarray(power, dtype=np.float64)
+    return np.where(p > 0.0, p / efficiency, np.maximum(p * efficiency, power_min))
+
+
+def energy(p_in: ArrayLike, dt: float) -> float:
+    """E = ∫ P_in dt with P_in held over each step (zero-order hold) [J]."""
+    return float(np.sum(np.asarray(p_in, dtype=np.float64)) * dt)
+
+
+@dataclass(frozen=True, slots=True)
+class PowerSeries:
+    """Power of a drive, per sample.
+
+    Attributes
+    ----------
+    traction : ndarray, shape (N, 3)
+        Per-wheel traction power [W].
+    steer : ndarray, shape (N, 3)
+        Per-wheel steer power [W].
+    total : ndarray, shape (N,)
+        P = Σ traction + Σ steer [W].
+    battery : ndarray, shape (N,)
+        P_in [W].
+    energy : float
+        E [J].
+    mean_input_power : float
+        E / Δt [W].
+    """
+
+    traction: FloatArray
+    steer: FloatArray
+    total: FloatArray
+    battery: FloatArray
+    energy: float
+    mean_input_power: float
+
+
+def power_series(wheel_torque: ArrayLike, wheel_speed: ArrayLike, steer_angle: ArrayLike,
+                 dt: float, steer_inertia: float, efficiency: float = 0.8,
+                 power_min: float = -29000.0) -> PowerSeries:
+    """Every figure of [10] for a drive sampled at ``dt``.
+
+    Parameters
+    ----------
+    wheel_torque, wheel_speed : array_like, shape (N, 3)
+        T_i [N m] and ω_i [rad/s].
+    steer_angle : array_like, shape (N, 3)
+        Commanded continuous steer angles [rad].
+    dt : float > 0
+        [s].
+    steer_inertia : float > 0
+        Θ_steer [kg m²].
+    efficiency, power_min : float
+        η [-] and P_min [W].
+    """
+    tr = traction_power(wheel_torque, wheel_speed)
+    rate, acc = steer_rates(steer_angle, dt)
+    st = steer_power(rate, acc, steer_inertia)
+    total = tr.sum(axis=1) + st.sum(axis=1)
+    p_in = battery_power(total, efficiency, power_min)
+    e = energy(p_in, dt)
+    span = dt * len(total)
+    return PowerSeries(traction=tr, steer=st, total=total, battery=p_in, energy=e,
+                       mean_input_power=e / span if span > 0 else 0.0)
+
+
+class PowerMeter:
+    """Step-by-step power and energy, the same numbers as :func:`power_series`.
+
+    Parameters
+    ----------
+    steer_inertia : float > 0
+        Θ_steer [kg m²].
+    efficiency, power_min : float
+        η [-] and P_min [W].
+    """
+
+    def __init__(self, steer_inertia: float, efficiency: float = 0.8,
+                 power_min: float = -29000.0) -> None:
+        self.steer_inertia = steer_inertia
+        self.efficiency = efficiency
+        self.power_min = power_min
+        self._angle = np.zeros(3)
+        self._rate = np.zeros(3)
+        self._started = False
+        self.energy = 0.0
+        self.duration = 0.0
+        self.battery = 0.0
+
+    def reset(self) -> None:
+        """Forget the steer history (the energy stays)."""
+        self._started = False
+        self._rate[:] = 0.0
+
+    def step(self, wheel_torque: ArrayLike, wheel_speed: ArrayLike, steer_angle: ArrayLike,
+             dt: float) -> float:
+        """Add one sample held for ``dt`` [s]; return P_in [W]."""
+        angle = np.asarray(steer_angle, dtype=np.float64)
+        if not self._started or dt <= 0.0:
+            rate = np.zeros(3)
+            self._started = True
+        else:
+            rate = (angle - self._angle) / dt
+        acc = (rate - self._rate) / dt if dt > 0.0 else np.zeros(3)
+        self._angle[:] = angle
+        self._rate[:] = rate
+        p = float(np.sum(traction_power(wheel_torque, wheel_speed))
+                  + np.sum(steer_power(rate, acc, self.steer_inertia)))
+        self.battery = float(battery_power(p, self.efficiency, self.power_min))
+        if dt > 0.0:
+            self.energy += self.battery * dt
+            self.duration += dt
+        return self.battery

@@ -35,3 +35,14 @@
     relay_keepalive_period_ms: 20.0
 
 # Node sections follow (each package owns its node's section).
+
+recorder:
+  ros__parameters:
+    path: ''                  # '' = out/session-<UTC time>.mcap; `wmds run --record` sets it
+    discovery_period: 0.5     # graph scan for new topics [s]
+    flush_period: 1.0         # a crash loses at most about this much [s]
+    chunk_size: 262144        # chunk closed early at this size [B]
+    compression: zstd         # zstd, lz4 or none
+    queue_size: 50000         # messages waiting for the writer thread, then dropped
+    qos_depth: 1000           # history depth of each subscription
+    fsync: true               # every flush put on the disk (survives a power loss)

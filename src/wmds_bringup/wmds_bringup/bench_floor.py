@@ -14,7 +14,8 @@ Run one role per process::
     python -m wmds_bringup.bench_floor relay --stage 2
     python -m wmds_bringup.bench_floor sink --out floor.json
 
-The sink writes its latencies [ms] as JSON on SIGINT/SIGTERM.
+The sink writes its latencies [ms] and arrival times (system clock) [s] as JSON
+on SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -77,12 +78,14 @@ class Sink(Node):
     def __init__(self) -> None:
         super().__init__('bench_floor_sink')
         self.latencies_ms: list[float] = []
+        self.arrivals: list[float] = []
         self.create_subscription(JointState, TOPICS[2], self.receive, STREAM_QOS)
 
     def receive(self, msg: JointState) -> None:
         now = self.get_clock().now().nanoseconds
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.latencies_ms.append((now - stamp) * 1e-6)
+        self.arrivals.append(now * 1e-9)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if isinstance(node, Sink) and args.out:
             with open(args.out, 'w') as f:
-                json.dump({'latencies_ms': node.latencies_ms}, f)
+                json.dump({'latencies_ms': node.latencies_ms, 'arrivals_s': node.arrivals}, f)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

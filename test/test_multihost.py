@@ -1,0 +1,113 @@
+"""The graph split over two hosts: network namespaces joined by a veth pair.
+
+Host ``ctl`` runs vehicle_input, mca and motion_control (and ``wmds run``
+itself); host ``sim`` runs can_bridge, plant, watchdog and recorder, and holds
+the simulated CAN bus on its own loopback. Every process uses UDPv4 only
+(``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: otherwise processes of one machine find
+each other over shared memory and the test would not cross the link) and
+discovery over the subnet (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``). The
+namespaces are created and removed by the test; it needs root and is skipped,
+loudly, without.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from wmds_bringup.netns import available, HostPair
+
+ROOT = Path(__file__).resolve().parents[1]
+CTL_NODES = ('vehicle_input', 'mca', 'motion_control')
+SIM_NODES = ('can_bridge', 'plant', 'watchdog', 'recorder')
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+@pytest.fixture
+def hosts() -> Iterator[HostPair]:
+    reason = available()
+    if reason:
+        print(f'\n*** SKIPPING the multi-host test: {reason} ***', file=sys.stderr)
+        pytest.skip(f'multi-host test not run: {reason}')
+    tag = f'{os.getpid() % 10000}'
+    pair = HostPair(names=(f'wctl{tag}', f'wsim{tag}'))
+    pair.up()
+    try:
+        yield pair
+    finally:
+        pair.down()
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', PYTHONUNBUFFERED='1',
+               RCUTILS_COLORIZED_OUTPUT='0', AMENT_PREFIX_PATH=sys.prefix)
+    return env
+
+
+def _floor(role: list[str], host: HostPair, index: int, env: dict[str, str]
+           ) -> subprocess.Popen[str]:
+    return subprocess.Popen(host.exec_prefix(index)
+                            + [sys.executable, '-m', 'wmds_bringup.bench_floor'] + role,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: HostPair, ros_domain: int,
+                                                        tmp_path: Path) -> None:
+    """A three-hop relay chain split over the hosts: it flows, and stops with the link."""
+    env = _env(ros_domain)
+    out = tmp_path / 'floor.json'
+    procs = [_floor(['sink', '--out', str(out)], hosts, 1, env),
+             _floor(['relay', '--stage', '2'], hosts, 1, env),
+             _floor(['relay', '--stage', '1'], hosts, 0, env),
+             _floor(['source', '--rate', '100'], hosts, 0, env)]
+    try:
+        time.sleep(8.0)
+        hosts.set_link(False)
+        down_at = time.time()
+        time.sleep(4.0)
+    finally:
+        for p in procs[::-1]:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            p.wait(20)
+    data = json.loads(out.read_text())
+    arrivals = data['arrivals_s']
+    assert len(arrivals) > 100, 'nothing crossed the veth link'
+    late = [t - down_at for t in arrivals if t > down_at + 0.5]
+    assert not late, f'{len(late)} samples arrived after the link went down (UDP not forced?)'
+
+
+def test_a_session_completes_across_the_two_hosts(hosts: HostPair, ros_domain: int,
+                                                  tmp_path: Path) -> None:
+    env = _env(ros_domain)
+    bag = tmp_path / 'session.mcap'
+    prefix = ' '.join(hosts.exec_prefix(1))
+    cmd = (hosts.exec_prefix(0)
+           + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--maneuver', 't_junction',
+              '--setup', 'dynCLC', '--record', str(bag), '--duration', '12', '--quiet']
+           + [f'--prefix={node}:{prefix}' for node in SIM_NODES])
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400, cwd=ROOT)
+    output = run.stdout + run.stderr
+    assert run.returncode == 0, f'wmds run across two hosts failed:\n{output}'
+    assert 'session ended without a trip' in output
+
+    from mcap_ros2.reader import read_ros2_messages
+    topics: dict[str, int] = {}
+    for item in read_ros2_messages(str(bag)):
+        topics[item.channel.topic] = topics.get(item.channel.topic, 0) + 1
+    # Recorded on the sim host: messages from the ctl host crossed the link.
+    for topic in ('/vehicle/imu', '/mca/accel_ref', '/motion_control/wheel_cmd'):
+        assert topics.get(topic, 0) > 100, f'{topic} did not cross the link: {topics}'
+    for topic in ('/wmds/odom', '/drive/joint_states', '/safety/state'):
+        assert topics.get(topic, 0) > 10, f'{topic} missing: {topics}'

@@ -22,7 +22,7 @@ import sys
 import time
 
 import pytest
-from wmds_bringup.netns import available, HostPair
+import wmds_bringup.netns as netns
 
 ROOT = Path(__file__).resolve().parents[1]
 CTL_NODES = ('vehicle_input', 'mca', 'motion_control')
@@ -32,13 +32,13 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 @pytest.fixture
-def hosts() -> Iterator[HostPair]:
-    reason = available()
+def hosts() -> Iterator[netns.HostPair]:
+    reason = netns.available()
     if reason:
         print(f'\n*** SKIPPING the multi-host test: {reason} ***', file=sys.stderr)
         pytest.skip(f'multi-host test not run: {reason}')
     tag = f'{os.getpid() % 10000}'
-    pair = HostPair(names=(f'wctl{tag}', f'wsim{tag}'))
+    pair = netns.HostPair(names=(f'wctl{tag}', f'wsim{tag}'))
     pair.up()
     try:
         yield pair
@@ -54,7 +54,7 @@ def _env(domain: int) -> dict[str, str]:
     return env
 
 
-def _floor(role: list[str], host: HostPair, index: int, env: dict[str, str]
+def _floor(role: list[str], host: netns.HostPair, index: int, env: dict[str, str]
            ) -> subprocess.Popen[str]:
     return subprocess.Popen(host.exec_prefix(index)
                             + [sys.executable, '-m', 'wmds_bringup.bench_floor'] + role,
@@ -62,7 +62,7 @@ def _floor(role: list[str], host: HostPair, index: int, env: dict[str, str]
                             text=True)
 
 
-def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: HostPair, ros_domain: int,
+def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, ros_domain: int,
                                                         tmp_path: Path) -> None:
     """A three-hop relay chain split over the hosts: it flows, and stops with the link."""
     env = _env(ros_domain)
@@ -88,7 +88,7 @@ def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: HostPair, ros_dom
     assert not late, f'{len(late)} samples arrived after the link went down (UDP not forced?)'
 
 
-def test_a_session_completes_across_the_two_hosts(hosts: HostPair, ros_domain: int,
+def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_domain: int,
                                                   tmp_path: Path) -> None:
     env = _env(ros_domain)
     bag = tmp_path / 'session.mcap'

@@ -60,13 +60,20 @@ def _format_value(value: object) -> str:
 
 
 def ros_args(params_files: Sequence[str | os.PathLike[str]] = (),
-             overrides: Mapping[str, object] | None = None) -> list[str]:
-    """Build ``--ros-args --params-file F -p name:=value ...`` for a command line."""
+             overrides: Mapping[str, object] | None = None,
+             node: str | None = None) -> list[str]:
+    """Build ``--ros-args --params-file F -p [node:]name:=value ...`` for a command line.
+
+    rcl gives a plain ``-p name:=value`` the rank of the file's ``/**`` section:
+    a value in the node's own section of a parameter file wins over it. With
+    ``node`` the overrides are written ``-p node:name:=value`` and win.
+    """
     args = ['--ros-args']
     for path in params_files:
         args += ['--params-file', os.fspath(path)]
+    prefix = f'{node}:' if node else ''
     for name, value in (overrides or {}).items():
-        args += ['-p', f'{name}:={_format_value(value)}']
+        args += ['-p', f'{prefix}{name}:={_format_value(value)}']
     return args
 
 
@@ -80,7 +87,8 @@ class NodeProcess:
     params_files : sequence of path
         Parameter files (the profile), in order.
     overrides : mapping
-        ``-p name:=value`` overrides.
+        ``-p <executable>:name:=value`` overrides (they win over the files; the
+        node name is the executable name, interfaces.md).
     env : mapping or None
         Environment of the process (default: this one).
     on_line : callable or None
@@ -97,7 +105,8 @@ class NodeProcess:
         self.package = package
         self.executable = executable
         self.command = (resolve_executable(package, executable)
-                        + ros_args(params_files, overrides) + list(extra_args))
+                        + ros_args(params_files, overrides, node=executable)
+                        + list(extra_args))
         self.env = dict(env if env is not None else os.environ)
         self.env.setdefault('PYTHONUNBUFFERED', '1')
         self.lines: list[str] = []

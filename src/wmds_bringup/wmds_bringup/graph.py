@@ -40,7 +40,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
-from wmds_common.process import NodeProcess, ros_args
+from wmds_common.process import NodeProcess
 import wmds_common.topics as topics
 
 from .core.session import SessionPlan
@@ -123,7 +123,8 @@ class GraphProcess(NodeProcess):
         super().__init__(package, executable, params_files, overrides, env, on_line)
         ros2 = ros2_cli() if use_ros2_cli is None or use_ros2_cli else None
         if ros2:
-            self.command = [ros2, 'run', package, executable] + ros_args(params_files, overrides)
+            # the same arguments NodeProcess built, after `ros2 run <package> <executable>`
+            self.command = [ros2, 'run', package, executable] + self.command[1:]
         self.command = list(prefix) + self.command
         self.stop_code: int | None = None
 

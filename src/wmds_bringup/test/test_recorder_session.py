@@ -195,8 +195,8 @@ def test_a_60_s_session_at_200_hz_is_recorded_completely(profile_path, graph_env
 
 
 @pytest.mark.graph
-def test_kill_9_leaves_a_file_readable_up_to_its_last_flush(profile_path, graph_env,
-                                                           tmp_path):
+def test_kill_9_leaves_a_file_readable_up_to_its_last_flush(
+        profile_path, graph_env, tmp_path):
     from wmds_bringup.core.bag import read_bag
 
     bag_path = tmp_path / 'killed.mcap'

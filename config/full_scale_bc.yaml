@@ -46,3 +46,27 @@ recorder:
     queue_size: 50000         # messages waiting for the writer thread, then dropped
     qos_depth: 1000           # history depth of each subscription
     fsync: true               # every flush put on the disk (survives a power loss)
+
+watchdog:
+  ros__parameters:
+    # Permitted workspace: simple polygon x1, y1, x2, y2, ... in the odom frame [m]
+    # (origin = start position of the base). A 200 m x 200 m test track around the
+    # start, large enough for the 8-track (12.2 m/s, R = 25 m) wherever it heads;
+    # set the real hall's outline (less its run-off area) here or with --param.
+    workspace_polygon: [-100.0, -100.0, 100.0, -100.0, 100.0, 100.0, -100.0, 100.0]
+    stop_deceleration: 6.5      # a_stop [m/s²]: ~7 measured (method.md §6), below mu_min·g = 6.9
+    detection_latency: 0.1      # at full speed until the pads brake: odom, loop, relay, pad drop [s]
+    geofence_margin: 0.5        # the braking path keeps this from the boundary [m]
+    max_speed: 15.0             # [m/s]; the 8-track runs at 12.2 m/s
+    heartbeat_timeout: 0.05     # [s] (interfaces.md default 50 ms)
+    expected_nodes: [vehicle_input, mca, motion_control, can_bridge, plant, recorder]
+    odom_timeout: 0.1           # [s]
+    drive_status_timeout: 0.5   # [s]
+    expected_inverters: 6
+    standstill_speed: 0.05      # [m/s]
+    standstill_yaw_rate: 0.05   # [rad/s]
+    relay_status_timeout: 0.1   # relay module status every 20 ms [s]
+    relay_feedback_grace: 0.4   # > 10 re-arm frames x 20 ms + relay_status_timeout [s]
+    loop_period: 0.01           # working loop [s]
+    loop_overrun: 0.025         # < relay_timeout_ms - relay_keepalive_period_ms = 30 ms [s]
+    relay_driver: can_keepalive # can_keepalive, gpio or none

@@ -1,0 +1,144 @@
+"""``can_keepalive``: the clamp relay module on the CAN bus (bamocar.md).
+
+Keep-alive and open command on ``relay_keepalive_id``, the module's status on
+``relay_status_id``. The bus is opened from ``can_interface``, ``can_channel``,
+``can_bitrate``; a named thread reads the status frames (only those: a
+hardware filter where the interface has one, python-can's software filter
+otherwise) and keeps any exception for the caller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+import logging
+import threading
+import time
+from typing import Any
+
+import can
+from wmds_common.canbus import describe_bus, open_bus
+
+from wmds_safety.core import relay_protocol as rp
+from wmds_safety.relay import RelayDriver, RelayDriverError, RelayFeedback
+
+__all__ = ['CanKeepAliveDriver']
+
+_log = logging.getLogger(__name__)
+
+
+class CanKeepAliveDriver(RelayDriver):
+    """The relay module on a python-can bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        An open bus; the driver owns it and shuts it down.
+    keepalive_id, status_id : int
+        11-bit identifiers of the keep-alive/open command and of the status.
+    keepalive_period : float > 0
+        [s].
+    slack : float >= 0
+        See :class:`RelayDriver` [s].
+    describe : str
+        The bus for messages (``'udp_multicast:239.74.1.2'``).
+    """
+
+    name = 'can_keepalive'
+    has_feedback = True
+
+    def __init__(self, bus: can.BusABC, keepalive_id: int, status_id: int,
+                 keepalive_period: float, slack: float = 0.0, describe: str = '') -> None:
+        super().__init__(keepalive_period, slack)
+        self.bus = bus
+        self.keepalive_id = keepalive_id
+        self.status_id = status_id
+        self.describe = describe or str(bus.channel_info)
+        self._lock = threading.Lock()
+        self._status: rp.RelayStatus | None = None
+        self._t_status = float('-inf')
+        self._malformed: list[str] = []
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self._keepalive = can.Message(arbitration_id=keepalive_id, is_extended_id=False,
+                                      data=rp.encode_keepalive(0))
+        self._reader = threading.Thread(target=self._read_loop, daemon=True,
+                                        name=f'relay-status-{self.describe}')
+        self._reader.start()
+        self._ready()
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], slack: float = 0.0) -> CanKeepAliveDriver:
+        """Open the bus from the node's CAN and relay parameters.
+
+        Raises
+        ------
+        RelayDriverError
+            The bus cannot be opened (interface and channel named).
+        """
+        status_id = int(params['relay_status_id'])
+        try:
+            bus = open_bus(params, can_filters=[
+                {'can_id': status_id, 'can_mask': 0x7FF, 'extended': False}])
+        except can.CanError as exc:
+            raise RelayDriverError(f'relay driver can_keepalive: {exc}') from exc
+        return cls(bus, int(params['relay_keepalive_id']), status_id,
+                   1e-3 * float(params['relay_keepalive_period_ms']), slack,
+                   describe_bus(params))
+
+    def _send(self, msg: can.Message, what: str) -> None:
+        try:
+            self.bus.send(msg, timeout=0.005)
+        except (can.CanError, OSError) as exc:
+            raise RelayDriverError(f'relay {what} on {self.describe} '
+                                   f'(id 0x{msg.arbitration_id:03X}) not sent: {exc}') from exc
+
+    def _send_keepalive(self, counter: int) -> None:
+        self._keepalive.data = bytearray(rp.encode_keepalive(counter))
+        self._keepalive.dlc = 2
+        self._send(self._keepalive, 'keep-alive')
+
+    def _send_open(self) -> None:
+        self._send(can.Message(arbitration_id=self.keepalive_id, is_extended_id=False,
+                               data=rp.encode_open()), 'open command')
+
+    def _read_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(timeout=0.05)
+            except Exception as exc:  # noqa: BLE001 - kept for the caller, see poll()
+                if self._stop.is_set():
+                    return
+                with self._lock:
+                    self._error = exc
+                return
+            if msg is None or msg.arbitration_id != self.status_id or msg.is_extended_id:
+                continue
+            if msg.is_remote_frame or msg.is_error_frame:
+                continue
+            t = time.monotonic()
+            try:
+                status = rp.decode_status(msg.data)
+            except rp.RelayFrameError as exc:
+                with self._lock:
+                    self._malformed.append(str(exc))
+                continue
+            with self._lock:
+                self._status = status
+                self._t_status = t
+
+    def _read_status(self) -> RelayFeedback:
+        with self._lock:
+            if self._error is not None:
+                raise RelayDriverError(f'relay status reader on {self.describe} failed: '
+                                       f'{self._error}') from self._error
+            malformed = tuple(self._malformed)
+            self._malformed.clear()
+            return RelayFeedback(self._status, self._t_status, malformed)
+
+    def _close(self) -> None:
+        self._stop.set()
+        self._reader.join(1.0)
+        try:
+            self.bus.shutdown()
+        except (can.CanError, OSError) as exc:
+            _log.warning('relay bus %s: shutdown failed: %s', self.describe, exc)

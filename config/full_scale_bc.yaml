@@ -70,3 +70,28 @@ watchdog:
     loop_period: 0.01           # working loop [s]
     loop_overrun: 0.025         # < relay_timeout_ms - relay_keepalive_period_ms = 30 ms [s]
     relay_driver: can_keepalive # can_keepalive, gpio or none
+
+motion_control:
+  ros__parameters:
+    # Control set-up (method.md §3): kinOLC, kinCLC, dynOLC, dynCLC.
+    # Changes at run time only while /safety/stop is true.
+    setup: dynCLC
+    cornering_stiffness: 67000.0          # c_α of the linear tire model [N/rad]: the study tire (67 kN/rad at 4 kN nominal load)
+    # PI on the accelerations (8-track values of the study: KP = 0, KI = 5 1/s)
+    pi_kp_translation: 0.0                # [-]
+    pi_ki_translation: 5.0                # [1/s]
+    pi_kp_yaw: 0.0                        # [-]
+    pi_ki_yaw: 5.0                        # [1/s]
+    pi_integrator_limit_translation: 2.0  # anti-windup clamp [m/s²]
+    pi_integrator_limit_yaw: 2.0          # anti-windup clamp [rad/s²]
+    yaw_accel_filter_time_constant: 0.02  # filtered differentiator of the yaw rate [s]
+    desired_state_time_constant: 2.0      # pull of the integrated desired state to the measured [s]
+    standstill_speed: 0.05                # below: orient the wheel along its force [m/s]
+    standstill_force: 5.0                 # below (and standing): keep the steer angle [N]
+    steer_rate_max: 20.0                  # steer-rate limit [rad/s] (90° in 0.1 s needs 15.7 mean)
+    min_wheel_load_fraction: 0.05         # wheel-lift limiting target, fraction of m·g/3 [-]
+    state_timeout: 0.05                   # /wmds/odom, /wmds/imu older: zero torque, ERROR [s]
+    max_step: 0.1                         # longer gap between demands: restart [s]
+    # Power model (method.md §4)
+    drive_efficiency: 0.8                 # η [-]
+    recuperation_power_min: -29000.0      # P_min, maximum recuperation [W]

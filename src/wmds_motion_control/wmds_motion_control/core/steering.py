@@ -31,7 +31,7 @@ from .allocation import Geometry
 __all__ = ['SteerTargets', 'hub_velocities', 'hub_accelerations', 'travel_direction_rate',
            'wrap_angle', 'wrap_half_turn', 'solve_slip_angle', 'slip_residual',
            'steer_targets', 'unwrap_step', 'unwrap_series', 'rate_limit_series',
-           'SLIP_TOLERANCE']
+           'SLIP_TOLERANCE', 'TIE_MARGIN']
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -105,10 +105,20 @@ def wrap_angle(x: ArrayLike) -> FloatArray:
     return (np.asarray(x, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+#: Half-width of the tie zone of :func:`wrap_half_turn` [rad].
+TIE_MARGIN = 1e-9
+
+
 def wrap_half_turn(x: ArrayLike) -> FloatArray:
-    """Wrap angle differences into [−π/2, π/2] (modulo π) [rad]."""
+    """Wrap angle differences modulo π into (−π/2 + ε, π/2 + ε] [rad], ε = 1e-9.
+
+    A quarter-turn tie (a target exactly 90° from the wheel, as when a standing
+    wheel 1 pointing along x gets a pure yaw demand) always turns positive, so that
+    rounding in the last bit cannot choose the side.
+    """
     xa = np.asarray(x, dtype=np.float64)
-    return xa - np.pi * np.round(xa / np.pi)
+    w = xa - np.pi * np.round(xa / np.pi)
+    return np.where(w <= -0.5 * np.pi + TIE_MARGIN, w + np.pi, w)
 
 
 def slip_residual(alpha: ArrayLike, force: ArrayLike, phi: ArrayLike, c_alpha: float

@@ -1,0 +1,149 @@
+"""Kinematic steer, slip equation, modulo-π unwrapping (method.md §3 e, f)."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+from wmds_common.core.vehicle import VehicleParams
+from wmds_motion_control.core.allocation import Geometry
+from wmds_motion_control.core.steering import (hub_velocities, rate_limit_series,
+                                               slip_residual, solve_slip_angle, steer_targets,
+                                               TIE_MARGIN, unwrap_series, unwrap_step,
+                                               wrap_angle)
+
+PROTOTYPE = VehicleParams(1302.0, 0.481, 2.30, 1177.0, 2.1, 0.15, 5.0, 1200.0, 1200.0, 1.0)
+G = Geometry.from_vehicle(PROTOTYPE)
+C_ALPHA = 67000.0
+
+
+@settings(max_examples=500)
+@given(st.floats(0.0, 12000.0), st.floats(-math.pi, math.pi), st.floats(13000.0, 5e5))
+def test_slip_equation_residual_below_1e_9(force: float, phi: float, c: float) -> None:
+    alpha = solve_slip_angle(force, phi, c)
+    assert abs(float(slip_residual(alpha, force, phi, c))) < 1e-9
+    assert abs(float(alpha)) <= force / c + 1e-15
+
+
+def test_slip_solver_vectorised() -> None:
+    rng = np.random.default_rng(3)
+    f = rng.uniform(0, 12000, (1000, 3))
+    phi = rng.uniform(-math.pi, math.pi, (1000, 3))
+    alpha = solve_slip_angle(f, phi, C_ALPHA)
+    assert np.max(np.abs(slip_residual(alpha, f, phi, C_ALPHA))) < 1e-9
+
+
+def test_slip_equals_closed_form_of_the_small_angle_case() -> None:
+    # Pure lateral force: c·α = F·cos(α) ≈ F for small α.
+    alpha = float(solve_slip_angle(1000.0, math.pi / 2, C_ALPHA))
+    assert alpha == pytest.approx(1000.0 / C_ALPHA, rel=1e-3)
+    assert C_ALPHA * alpha == pytest.approx(1000.0 * math.cos(alpha), abs=1e-9)
+
+
+def _lateral_slip_power(speed: float, travel: float, force_dir: float, force: float,
+                        initial: float) -> tuple[float, bool]:
+    """Power of the lateral tire force on the lateral slip velocity, for one wheel."""
+    v = np.array([speed * math.cos(travel), speed * math.sin(travel)])
+    f = np.array([force * math.cos(force_dir), force * math.sin(force_dir)])
+    tg = steer_targets(v[None, :], f[None, :], C_ALPHA, 0.05, 5.0)
+    delta, _ = unwrap_step(tg.angle, tg.hold, [initial])
+    d = float(delta[0])
+    n = np.array([-math.sin(d), math.cos(d)])  # wheel lateral axis
+    backward = math.cos(d - travel) < 0
+    return float((f @ n) * (v @ n)), backward
+
+
+@given(st.floats(0.5, 20.0), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
+       st.floats(10.0, 8000.0), st.floats(-10.0, 10.0))
+def test_slip_never_produces_power_forward_or_backward(speed: float, travel: float,
+                                                       force_dir: float, force: float,
+                                                       initial: float) -> None:
+    power, _ = _lateral_slip_power(speed, travel, force_dir, force, initial)
+    assert power <= 1e-9
+
+
+def test_backward_rolling_flips_the_slip_sign_relative_to_the_flipped_axis() -> None:
+    # Travel along +x; the previous angle near π makes the wheel roll backwards.
+    speed, travel, force_dir, force = 5.0, 0.0, math.pi / 2, 3000.0
+    p_fwd, back_fwd = _lateral_slip_power(speed, travel, force_dir, force, 0.0)
+    p_bwd, back_bwd = _lateral_slip_power(speed, travel, force_dir, force, math.pi)
+    assert not back_fwd and back_bwd
+    assert p_fwd < 0 and p_bwd < 0
+    v = np.array([[speed, 0.0]])
+    f = np.array([[0.0, force]])
+    tg = steer_targets(v, f, C_ALPHA, 0.05, 5.0)
+    alpha = float(tg.slip_angle[0])
+    back, _ = unwrap_step(tg.angle, tg.hold, [math.pi])
+    # Flipped axis δ_kin' = π: [8] written on it has the root −α.
+    axis = math.pi
+    assert float(back[0]) - axis == pytest.approx(alpha)
+    flipped_root = float(solve_slip_angle(force, wrap_angle(force_dir - axis), C_ALPHA))
+    assert flipped_root == pytest.approx(-alpha)
+
+
+def test_kinematic_steer_points_each_hub_along_its_velocity() -> None:
+    hub = hub_velocities([0.0, 0.0], 1.0, G)  # pure yaw: tangential hubs
+    tg = steer_targets(hub, np.zeros((3, 2)), None, 0.05, 5.0)
+    expected = np.arctan2(G.tangents[:, 1], G.tangents[:, 0])
+    np.testing.assert_allclose(np.cos(2 * (tg.angle - expected)), 1.0)
+    assert not np.any(tg.slip_angle)
+
+
+def test_standstill_orients_along_the_force_and_holds_without_force() -> None:
+    hub = np.zeros((3, 2))
+    forces = np.array([[0.0, 100.0], [100.0, 0.0], [0.0, 0.0]])
+    tg = steer_targets(hub, forces, C_ALPHA, 0.05, 5.0)
+    assert tg.angle[0] == pytest.approx(math.pi / 2)
+    assert tg.angle[1] == pytest.approx(0.0)
+    assert list(tg.hold) == [False, False, True]
+    delta, _ = unwrap_step(tg.angle, tg.hold, [0.0, 0.0, 0.7])
+    assert delta[2] == 0.7
+
+
+steps = st.lists(st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0), st.floats(-2.0, 2.0),
+                           st.floats(-3000.0, 3000.0), st.floats(-3000.0, 3000.0)),
+                 min_size=2, max_size=60)
+
+
+@settings(max_examples=200)
+@given(steps, st.sampled_from([None, C_ALPHA]))
+def test_steer_angles_never_jump_more_than_a_quarter_turn(seq: list, c: float | None) -> None:
+    """Any sequence of states, standstill re-orientations included: |Δδ| <= π/2."""
+    prev = np.zeros(3)
+    for vx, vy, r, fx, fy in seq:
+        hub = hub_velocities([vx, vy], r, G)
+        forces = np.tile([fx, fy], (3, 1))
+        tg = steer_targets(hub, forces, c, 0.05, 5.0)
+        delta, _ = unwrap_step(tg.angle, tg.hold, prev)
+        assert np.all(np.abs(delta - prev) <= math.pi / 2 + TIE_MARGIN)
+        # Still the target modulo π.
+        moving_or_forced = ~tg.hold
+        err = np.sin(delta - tg.angle)
+        assert np.all(np.abs(err[moving_or_forced]) < 1e-9)
+        prev = delta
+
+
+def test_unwrapped_output_is_continuous_over_many_turns() -> None:
+    # The base spins: the direction of travel of each hub turns through many turns.
+    t = np.linspace(0, 20, 2001)
+    target = np.stack([3.0 * t] * 3, axis=1)
+    hold = np.zeros(target.shape, dtype=bool)
+    delta = unwrap_series(target, hold, np.zeros(3))
+    assert np.max(np.abs(np.diff(delta, axis=0))) < 0.05
+    np.testing.assert_allclose(np.sin(delta - target), 0.0, atol=1e-9)
+    assert delta[-1, 0] == pytest.approx(60.0, abs=1e-6)
+
+
+def test_unwrap_series_equals_steps_and_rate_limit() -> None:
+    rng = np.random.default_rng(5)
+    target = np.cumsum(rng.normal(0, 0.3, (400, 3)), axis=0)
+    hold = rng.random((400, 3)) < 0.2
+    seq = np.empty_like(target)
+    prev = np.array([0.1, -0.2, 0.3])
+    for k in range(400):
+        prev, _ = unwrap_step(target[k], hold[k], prev)
+        seq[k] = prev
+    np.testing.assert_allclose(unwrap_series(target, hold, [0.1, -0.2, 0.3]), seq, atol=1e-9)
+    limited, flags = rate_limit_series(target, hold, [0.1, -0.2, 0.3], 0.1)
+    assert np.max(np.abs(np.diff(limited, axis=0))) <= 0.1 + 1e-12
+    assert flags.any()

@@ -108,6 +108,10 @@ def parse_safety_state(msg: DiagnosticArray) -> SafetyView:
     return SafetyView(state, cause, status.message, values)
 
 
+#: Module-level name: inside GraphProcess, ``signal`` is the method.
+_SIGINT = signal.SIGINT
+
+
 class GraphProcess(NodeProcess):
     """A node process started through ``ros2 run`` (where it exists) or directly.
 
@@ -136,7 +140,7 @@ class GraphProcess(NodeProcess):
             except ProcessLookupError:
                 pass
 
-    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
+    def stop(self, timeout: float = 10.0, sig: int = _SIGINT) -> int:
         """SIGINT to the group, SIGKILL after ``timeout``; return the exit code."""
         if self.proc is None:
             return 0
@@ -363,7 +367,9 @@ class GraphRunner:
 
     # -- the session --------------------------------------------------------------------
 
-    def run(self, duration: float = 0.0, done_timeout: float | None = None) -> SessionResult:
+    def run(self, duration: float = 0.0, done_timeout: float | None = None,
+            wait_done: bool = True, on_playing: Callable[[], None] | None = None
+            ) -> SessionResult:
         """Run the whole session (start, arm, play, stop in order); never raises on a fault.
 
         Parameters
@@ -372,12 +378,16 @@ class GraphRunner:
             Least session length from the manoeuvre start [s].
         done_timeout : float or None
             Longest wait for /vehicle/done after the start [s]; None: no limit.
+        wait_done : bool
+            False: end after ``duration`` even if the manoeuvre goes on (benchmarks).
+        on_playing : callable or None
+            Called once the manoeuvre has started (benchmarks start measuring).
         """
         try:
             self.start()
             self.wait_until_up()
             self.arm()
-            self.play(duration, done_timeout)
+            self.play(duration, done_timeout, wait_done, on_playing)
         except _StopSessionError:
             pass
         except Exception as exc:  # noqa: BLE001 - report it, then still stop in order
@@ -490,7 +500,8 @@ class GraphRunner:
                    'the clamp relay to close (/safety/relay_closed)')
         self.say('ARMED, relay closed')
 
-    def play(self, duration: float, done_timeout: float | None) -> None:
+    def play(self, duration: float, done_timeout: float | None, wait_done: bool = True,
+             on_playing: Callable[[], None] | None = None) -> None:
         """Start the manoeuvre, wait for its end and for ``duration``."""
         assert self.monitor is not None
         monitor = self.monitor
@@ -503,13 +514,15 @@ class GraphRunner:
         t0 = time.monotonic()
         self.result.started_at = t0
         self.say(f'manoeuvre started ({response.message or "ok"})')
+        if on_playing is not None:
+            on_playing()
         tty = hasattr(self.out, 'isatty') and self.out.isatty()
 
         def finished() -> bool:
             if monitor.done and self.result.done_after is None:
                 self.result.done_after = time.monotonic() - t0
                 self.say(f'manoeuvre done after {self.result.done_after:.1f} s')
-            return monitor.done and time.monotonic() - t0 >= duration
+            return (monitor.done or not wait_done) and time.monotonic() - t0 >= duration
 
         def progress() -> str:
             view = monitor.state()

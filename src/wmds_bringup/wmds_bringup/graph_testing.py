@@ -1,0 +1,144 @@
+"""Helpers of the whole-graph tests: run ``wmds run`` as a user does, read its bag back.
+
+The bag is read with mcap_ros2's own reader (an independent decoder, not the
+recorder's), into per-topic lists of (log time [s], message).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'series',
+           'stamp_s']
+
+
+def stamp_s(stamp: Any) -> float:
+    """A ROS stamp in seconds [s]."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def wmds_command(*args: str) -> list[str]:
+    """``wmds ARGS`` through this Python (works from a source checkout)."""
+    return [sys.executable, '-m', 'wmds_bringup.cli', *args]
+
+
+@dataclass
+class Session:
+    """A ``wmds run`` process and everything it printed."""
+
+    proc: subprocess.Popen[str]
+    lines: list[str] = field(default_factory=list)
+    _reader: threading.Thread | None = None
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    def output(self) -> str:
+        """Everything printed so far."""
+        return '\n'.join(self.lines)
+
+    def wait_for_line(self, text: str, timeout: float) -> bool:
+        """Wait until a line containing ``text`` was printed (False on timeout or exit)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(text in line for line in list(self.lines)):
+                return True
+            if self.proc.poll() is not None:
+                time.sleep(0.2)
+                return any(text in line for line in list(self.lines))
+            time.sleep(0.05)
+        return False
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the end; SIGKILL the group after ``timeout`` (and fail loudly)."""
+        try:
+            code = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(10)
+            raise
+        if self._reader is not None:
+            self._reader.join(5.0)
+        return code
+
+    def children(self) -> dict[str, int]:
+        """Node name → pid of the node processes started by this ``wmds run``."""
+        found: dict[str, int] = {}
+        for entry in Path('/proc').iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                stat = (entry / 'stat').read_text()
+                ppid = int(stat.rsplit(')', 1)[1].split()[1])
+                cmdline = (entry / 'cmdline').read_bytes().split(b'\0')
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid != self.proc.pid:
+                continue
+            words = [w.decode(errors='replace') for w in cmdline if w]
+            for word in words[:4]:
+                name = Path(word).name
+                if name in ('vehicle_input', 'mca', 'motion_control', 'can_bridge',
+                            'watchdog', 'plant', 'recorder'):
+                    found[name] = int(entry.name)
+                    break
+        return found
+
+
+def start_wmds(args: Sequence[str], env: Mapping[str, str], cwd: str | None = None
+               ) -> Session:
+    """Start ``wmds ARGS`` in its own process group, collecting its output."""
+    proc = subprocess.Popen(wmds_command(*args), env=dict(env), cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True, bufsize=1)
+    session = Session(proc)
+    session._reader = threading.Thread(target=session._read, daemon=True,
+                                       name='wmds-run-output')
+    session._reader.start()
+    return session
+
+
+def run_wmds(args: Sequence[str], env: Mapping[str, str], timeout: float = 600.0,
+             cwd: str | None = None) -> tuple[int, str]:
+    """Run ``wmds ARGS`` to its end; return (exit code, output)."""
+    session = start_wmds(args, env, cwd)
+    code = session.wait(timeout)
+    return code, session.output()
+
+
+def read_bag(path: str | os.PathLike[str]) -> dict[str, list[tuple[float, Any]]]:
+    """Every message of a bag, by topic, as (log time [s], decoded message)."""
+    from mcap_ros2.reader import read_ros2_messages
+    topics: dict[str, list[tuple[float, Any]]] = {}
+    for item in read_ros2_messages(os.fspath(path)):
+        topics.setdefault(item.channel.topic, []).append(
+            (item.log_time_ns * 1e-9, item.ros_msg))
+    return topics
+
+
+def series(messages: Sequence[tuple[float, Any]], *fields: str
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Header stamps [s] and the named (dotted) fields of each message, shape (n, k)."""
+    t = np.array([stamp_s(m.header.stamp) for _, m in messages], dtype=float)
+    values = np.empty((len(messages), len(fields)))
+    for i, (_, msg) in enumerate(messages):
+        for j, name in enumerate(fields):
+            value: Any = msg
+            for part in name.split('.'):
+                value = getattr(value, part)
+            values[i, j] = float(value)
+    return t, values

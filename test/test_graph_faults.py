@@ -1,0 +1,98 @@
+"""Faults of the whole graph as ``wmds run`` meets them.
+
+The watchdog's own trips are tested in wmds_safety; here, what the runner does
+and says:
+
+- a node crashes during a session: the runner names it, stops the rest in order
+  and exits non-zero;
+- Ctrl-C during the manoeuvre: every node stopped in order, cleanly, the bag
+  finalised with the relay open;
+- a node refuses its configuration at start-up: named, non-zero, nothing armed;
+- a bad argument: refused before anything starts.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+
+import pytest
+from wmds_bringup.graph_testing import read_bag, run_wmds, start_wmds
+from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
+
+ALL_NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
+             'recorder')
+
+
+def _env() -> dict[str, str]:
+    return graph_env(unique_domain_id())
+
+
+def test_bad_arguments_are_refused_before_anything_starts() -> None:
+    code, output = run_wmds(['run', '--param', 'nobody:x:=1'], _env(), timeout=60)
+    assert code == 2 and "unknown node 'nobody'" in output
+    code, output = run_wmds(['run', '--profile', 'no_such_profile'], _env(), timeout=60)
+    assert code == 2 and 'no_such_profile' in output
+    code, output = run_wmds(['run', '--scaling', '3'], _env(), timeout=60)
+    assert code == 2 and '--scaling' in output
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+@pytest.mark.parametrize('victim', ['mca', 'plant'])
+def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str) -> None:
+    session = start_wmds(['run', '--maneuver', 't_junction', '--duration', '60',
+                          '--can-channel', unique_can_channel()], _env())
+    try:
+        assert session.wait_for_line('manoeuvre started', 240), session.output()
+        pid = session.children()[victim]
+        os.kill(pid, signal.SIGKILL)
+        code = session.wait(180)
+    finally:
+        if session.proc.poll() is None:
+            session.proc.send_signal(signal.SIGINT)
+            session.wait(120)
+    output = session.output()
+    assert code == 3, output
+    assert f'node crashed: {victim} (exit code -9)' in output, output
+    # The others were still stopped in order, each cleanly.
+    for node in set(ALL_NODES) - {victim, 'recorder'}:
+        assert f'stopped {node}' in output, f'{node} not stopped:\n{output}'
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
+    bag = tmp_path / 'session.mcap'
+    session = start_wmds(['run', '--maneuver', 't_junction', '--record', str(bag),
+                          '--duration', '60', '--can-channel', unique_can_channel()], _env())
+    try:
+        assert session.wait_for_line('manoeuvre started', 240), session.output()
+        session.proc.send_signal(signal.SIGINT)
+        code = session.wait(180)
+    finally:
+        if session.proc.poll() is None:
+            os.killpg(session.proc.pid, signal.SIGKILL)
+    output = session.output()
+    assert code == 130, output
+    stops = [line for line in session.lines if '] stopped ' in line]
+    order = [line.rsplit(' ', 1)[1] for line in stops]
+    assert order == ['vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog',
+                     'plant', 'recorder'], output
+    safe = [line for line in session.lines if 'safe state:' in line]
+    assert safe and 'relay open' in safe[0], output
+    assert output.index('safe state:') < output.index('stopped can_bridge')
+    topics = read_bag(bag)
+    assert topics['/safety/relay_closed'][-1][1].data is False
+    assert topics['/safety/stop'][-1][1].data is True
+
+
+@pytest.mark.graph
+def test_a_refused_configuration_is_named_and_nothing_is_armed() -> None:
+    code, output = run_wmds(['run', '--param', 'mca:lp_time_constant:=-1.0',
+                             '--can-channel', unique_can_channel()], _env(), timeout=300)
+    assert code == 3, output
+    assert 'node crashed: mca (exit code 2)' in output, output
+    assert 'lp_time_constant' in output
+    assert 'ARMED, relay closed' not in output

@@ -368,8 +368,8 @@ class GraphRunner:
     # -- the session --------------------------------------------------------------------
 
     def run(self, duration: float = 0.0, done_timeout: float | None = None,
-            wait_done: bool = True, on_playing: Callable[[], None] | None = None
-            ) -> SessionResult:
+            wait_done: bool = True, on_playing: Callable[[], None] | None = None,
+            before_stop: Callable[[], None] | None = None) -> SessionResult:
         """Run the whole session (start, arm, play, stop in order); never raises on a fault.
 
         Parameters
@@ -382,6 +382,8 @@ class GraphRunner:
             False: end after ``duration`` even if the manoeuvre goes on (benchmarks).
         on_playing : callable or None
             Called once the manoeuvre has started (benchmarks start measuring).
+        before_stop : callable or None
+            Called before the shutdown begins (benchmarks stop measuring).
         """
         try:
             self.start()
@@ -393,6 +395,11 @@ class GraphRunner:
         except Exception as exc:  # noqa: BLE001 - report it, then still stop in order
             self.result.fail(ExitCode.FAILED, f'runner error: {type(exc).__name__}: {exc}')
         finally:
+            if before_stop is not None:
+                try:
+                    before_stop()
+                except Exception as exc:  # noqa: BLE001 - the graph must still be stopped
+                    self.say(f'before_stop failed: {type(exc).__name__}: {exc}')
             self.shutdown()
         return self.result
 

@@ -1,0 +1,454 @@
+"""``wmds bench``: latency and load of the graph on the simulated plant, beside the floor.
+
+For each input rate (200 and 500 Hz unless ``--rate``), one run of the whole
+graph (urban drive, dynCLC, recorder on) and, in the same run and on the same
+machine load, the floor: a relay chain of the same three DDS hops with trivial
+callbacks (:mod:`wmds_bringup.bench_floor`). Measured over ``--duration``
+seconds after the manoeuvre started:
+
+- input-to-CAN latency (the can_bridge's own figure, from the stamp each
+  /vehicle/imu sample carries down the chain) and the input-to-bridge latency
+  of /motion_control/wheel_cmd seen by a subscriber of the bench (the same three
+  hops as the floor);
+- missed cycles: input periods without a torque setpoint (0x90) of traction
+  inverter 1 on the bus within 1.5 periods; and input samples that never came
+  out of the chain;
+- CPU per node [% of one core] from /proc;
+- CAN frames/s and the bus load at 500 kbit/s (47 + 8·DLC bits per standard
+  frame, bit stuffing not counted);
+- recorder drops (its /diagnostics);
+- trip latencies, from wmds_safety's benchmark where it exists;
+- offline analysis speed (``wmds analyze --maneuver urban``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+import json
+import os
+from pathlib import Path
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from typing import Any
+
+#: Bits of a standard (11-bit) data frame without stuffing: SOF 1, id 11, RTR 1,
+#: IDE 1, r0 1, DLC 4, CRC 15, CRC delimiter 1, ACK 2, EOF 7, interframe space 3.
+FRAME_OVERHEAD_BITS = 47
+BUS_BITRATE = 500_000
+TORQUE_REGID = 0x90
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of cli.md (and a few of the bench's own)."""
+    parser.add_argument('--rate', type=float, action='append', metavar='HZ',
+                        help='input rate [Hz] (repeatable; default: 200 and 500)')
+    parser.add_argument('--duration', type=float, default=60.0, metavar='S',
+                        help='measuring time per rate [s] (default 60; 600 for the '
+                             'missed-cycle target)')
+    parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures here')
+    parser.add_argument('--profile', default='prototype', help='profile (default prototype)')
+    parser.add_argument('--no-trips', action='store_true', help='skip the trip latencies')
+    parser.add_argument('--no-offline', action='store_true',
+                        help='skip the offline analysis speed')
+    parser.add_argument('--verbose', action='store_true', help="print the nodes' output")
+
+
+def percentiles(values: list[float]) -> dict[str, float]:
+    """p50, p99 and max of a list [same unit]; empty dict when there is nothing."""
+    import numpy as np
+    if not values:
+        return {}
+    a = np.asarray(values, dtype=float)
+    return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)),
+            'max': float(a.max()), 'n': int(a.size)}
+
+
+def _cpu_seconds(pgid: int) -> float:
+    """User + system CPU time of every live process of one process group [s]."""
+    tick = os.sysconf('SC_CLK_TCK')
+    total = 0
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat') as f:
+                fields = f.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:          # field 5 of stat: pgrp
+            total += int(fields[11]) + int(fields[12])  # fields 14, 15: utime, stime
+    return total / tick
+
+
+class CanSniffer:
+    """Counts frames and bits on the session's bus, and the gaps of one torque setpoint."""
+
+    def __init__(self, interface: str, channel: str, torque_id: int, period: float) -> None:
+        from wmds_common.canbus import open_bus
+        self.bus = open_bus({'can_interface': interface, 'can_channel': channel,
+                             'can_bitrate': BUS_BITRATE})
+        self.torque_id = torque_id
+        self.period = period
+        self.measuring = False
+        self.frames = 0
+        self.bits = 0
+        self.missed = 0
+        self.longest_gap = 0.0
+        self._last_torque: float | None = None
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name='bench-can-sniffer',
+                                        daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while self._running:
+            msg = self.bus.recv(0.1)
+            if msg is None or not self.measuring:
+                continue
+            self.frames += 1
+            self.bits += FRAME_OVERHEAD_BITS + 8 * msg.dlc
+            if (msg.arbitration_id == self.torque_id and msg.dlc >= 1
+                    and msg.data[0] == TORQUE_REGID):
+                t = msg.timestamp or time.time()
+                if self._last_torque is not None:
+                    gap = t - self._last_torque
+                    self.longest_gap = max(self.longest_gap, gap)
+                    if gap > 1.5 * self.period:
+                        self.missed += max(1, round(gap / self.period) - 1)
+                self._last_torque = t
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(2.0)
+        self.bus.shutdown()
+
+
+class BenchProbe:
+    """Subscriber of the bench: diagnostics, and the stamps of input and wheel commands."""
+
+    def __init__(self, domain_id: int) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from sensor_msgs.msg import Imu, JointState
+        import wmds_common.topics as topics
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('wmds_bench', context=self.context)
+        self.lock = threading.Lock()
+        self.measuring = False
+        self.status: dict[str, dict[str, str]] = {}
+        self.input_stamps: set[int] = set()
+        self.cmd_stamps: set[int] = set()
+        self.cmd_latency_ms: list[float] = []
+        clock = self.node.get_clock()
+
+        def on_diag(msg: Any) -> None:
+            with self.lock:
+                for s in msg.status:
+                    self.status[s.name] = {kv.key: kv.value for kv in s.values}
+                    self.status[s.name]['_message'] = s.message
+
+        def on_imu(msg: Any) -> None:
+            if self.measuring:
+                st = msg.header.stamp
+                self.input_stamps.add(st.sec * 1_000_000_000 + st.nanosec)
+
+        def on_cmd(msg: Any) -> None:
+            now = clock.now().nanoseconds
+            if self.measuring:
+                st = msg.header.stamp
+                stamp = st.sec * 1_000_000_000 + st.nanosec
+                self.cmd_stamps.add(stamp)
+                self.cmd_latency_ms.append((now - stamp) * 1e-6)
+
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, 50)
+        self.node.create_subscription(Imu, topics.VEHICLE_IMU, on_imu, topics.STREAM_QOS)
+        self.node.create_subscription(JointState, topics.WHEEL_CMD, on_cmd, topics.STREAM_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='bench-probe', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context went down under us
+                if not self.context.ok():
+                    return
+                raise
+
+    def values(self, name: str) -> dict[str, str]:
+        with self.lock:
+            return dict(self.status.get(name, {}))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+
+
+def _bridge_latency(values: Mapping[str, str]) -> dict[str, float]:
+    """The can_bridge's input-to-CAN latency figures from its /diagnostics values [ms]."""
+    out: dict[str, float] = {}
+    for key, value in values.items():
+        k = key.lower()
+        if 'latency' not in k:
+            continue
+        for name in ('p50', 'p99', 'max'):
+            if name in k:
+                try:
+                    out[name] = float(value.split()[0])
+                except (ValueError, IndexError):
+                    pass
+    return out
+
+
+def _start_floor(rate: float, env: Mapping[str, str], out: Path) -> list[Any]:
+    procs = []
+    base = [sys.executable, '-m', 'wmds_bringup.bench_floor']
+    for role in (['sink', '--out', str(out)], ['relay', '--stage', '2'],
+                 ['relay', '--stage', '1']):
+        procs.append(subprocess.Popen(base + role, env=dict(env), stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, start_new_session=True))
+    time.sleep(2.0)
+    procs.append(subprocess.Popen(base + ['source', '--rate', f'{rate:g}'], env=dict(env),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True))
+    return procs
+
+
+def _stop_floor(procs: list[Any]) -> None:
+    import signal
+    for p in procs[::-1]:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
+                 tmp: Path) -> dict[str, Any]:
+    """One graph run at ``rate`` [Hz] with the floor beside it; return the figures."""
+    from wmds_common.core.profiles import load_profile
+    from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
+
+    from ..core.session import plan_session, SessionOptions
+    from ..graph import GraphRunner
+    from .run import lp_tuning_for, RECORDER_PATH_PARAM, WATCHDOG_EXPECTED_PARAM
+
+    domain = unique_domain_id()
+    env = graph_env(domain)
+    profile = load_profile(profile_name)
+    options = SessionOptions(maneuver='urban', setup='dynCLC', rate=rate,
+                             can_channel=unique_can_channel(),
+                             record=tmp / f'bench_{rate:g}.mcap')
+    plan = plan_session(options, profile.for_node('/**'),
+                        lp_tuning=lp_tuning_for('urban', 1.0),
+                        recorder_path_param=RECORDER_PATH_PARAM,
+                        expected_nodes_param=WATCHDOG_EXPECTED_PARAM)
+    shared = profile.for_node('can_bridge')
+    torque_id = int(shared.get('inverter_rx_ids', [0x201])[0])
+    floor_out = tmp / f'floor_{rate:g}.json'
+    floor = _start_floor(rate, env, floor_out)
+    probe = BenchProbe(domain)
+    sniffer = CanSniffer(plan.can_interface, plan.can_channel, torque_id, 1.0 / rate)
+    runner = GraphRunner(plan, profile.path, env=env, quiet_nodes=not verbose)
+    marks: dict[str, Any] = {}
+
+    def start() -> None:
+        time.sleep(2.0)  # past the start transient
+        marks['t0'] = time.monotonic()
+        marks['cpu0'] = {n: _cpu_seconds(p.pid) for n, p in runner.processes.items()}
+        probe.measuring = True
+        sniffer.measuring = True
+
+    def stop() -> None:
+        if 't0' not in marks:
+            return
+        probe.measuring = False
+        sniffer.measuring = False
+        marks['t1'] = time.monotonic()
+        marks['cpu1'] = {n: _cpu_seconds(p.pid) for n, p in runner.processes.items()}
+        marks['bridge'] = probe.values('can_bridge')
+        marks['recorder'] = probe.values('recorder')
+
+    runner.say(f'bench at {rate:g} Hz for {duration:g} s (and the floor beside it)')
+    try:
+        result = runner.run(duration=duration + 2.0, wait_done=False, on_playing=start,
+                            before_stop=stop)
+    finally:
+        sniffer.close()
+        probe.close()
+        _stop_floor(floor)
+    figures: dict[str, Any] = {'rate_hz': rate, 'session_exit_code': int(result.code)}
+    if result.code != 0:
+        figures['session_problem'] = result.reason
+    if 't1' not in marks:
+        return figures
+    window = marks['t1'] - marks['t0']
+    figures['window_s'] = window
+    latency = _bridge_latency(marks['bridge'])
+    for key in ('p50', 'p99', 'max'):
+        if key in latency:
+            figures[f'latency_input_to_can_{key}_ms'] = latency[key]
+    cmd = percentiles(probe.cmd_latency_ms)
+    for key in ('p50', 'p99', 'max'):
+        if key in cmd:
+            figures[f'latency_input_to_wheel_cmd_{key}_ms'] = cmd[key]
+    if floor_out.is_file():
+        floor_lat = percentiles(json.loads(floor_out.read_text())['latencies_ms'][
+            int(2 * rate):])  # drop the floor's first 2 s (discovery)
+        for key in ('p50', 'p99', 'max'):
+            if key in floor_lat:
+                figures[f'floor_{key}_ms'] = floor_lat[key]
+    p99 = figures.get('latency_input_to_can_p99_ms', figures.get(
+        'latency_input_to_wheel_cmd_p99_ms'))
+    if p99 is not None and figures.get('floor_p99_ms'):
+        figures['latency_p99_over_floor'] = p99 / figures['floor_p99_ms']
+    lost = len(probe.input_stamps - probe.cmd_stamps)
+    figures['missed_cycles'] = sniffer.missed
+    figures['chain_lost_samples'] = lost
+    figures['torque_frame_longest_gap_ms'] = sniffer.longest_gap * 1e3
+    figures['can_frames_per_s'] = sniffer.frames / window
+    figures['can_bus_load_pct'] = 100.0 * sniffer.bits / window / BUS_BITRATE
+    figures['cpu_percent'] = {n: 100.0 * (marks['cpu1'][n] - marks['cpu0'][n]) / window
+                              for n in marks['cpu0']}
+    dropped = marks['recorder'].get('dropped_total')
+    if dropped is not None:
+        figures['recorder_dropped'] = int(dropped)
+    return figures
+
+
+def trip_latencies() -> dict[str, Any]:
+    """Trip latencies from wmds_safety's benchmark module, if there is one."""
+    for name in ('wmds_safety.bench', 'wmds_safety.benchmark', 'wmds_safety.trip_bench'):
+        try:
+            module = __import__(name, fromlist=['run'])
+        except ImportError:
+            continue
+        for func in ('trip_latencies', 'run', 'main_figures', 'measure'):
+            if hasattr(module, func):
+                return dict(getattr(module, func)())
+    return {}
+
+
+def offline_speed(tmp: Path) -> dict[str, Any]:
+    """``wmds analyze --maneuver urban``: simulated seconds per wall-clock second."""
+    out = tmp / 'analyze_urban.json'
+    t0 = time.monotonic()
+    rc = subprocess.call([sys.executable, '-m', 'wmds_bringup.cli', 'analyze', '--maneuver',
+                          'urban', '--json', str(out)], stdout=subprocess.DEVNULL)
+    wall = time.monotonic() - t0
+    if rc != 0 or not out.is_file():
+        return {'offline_problem': f'wmds analyze exited with {rc}'}
+    data = json.loads(out.read_text())
+    speed = data.get('speed_x_realtime') or data.get('offline_speed_x_realtime')
+    if speed is None:
+        speed = float(data['duration_s']) / wall
+    return {'offline_speed_x_realtime': float(speed), 'offline_wall_s': wall,
+            'offline_duration_s': float(data.get('duration_s', 0.0))}
+
+
+def machine() -> dict[str, Any]:
+    """What the figures were measured on."""
+    model = platform.processor() or ''
+    try:
+        with open('/proc/cpuinfo') as f:
+            for line in f:
+                if line.startswith('model name'):
+                    model = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {'cpu': model, 'cores': os.cpu_count(), 'kernel': platform.release(),
+            'python': platform.python_version(),
+            'load_average_1min': os.getloadavg()[0]}
+
+
+def _fmt(value: Any, unit: str = '') -> str:
+    if value is None:
+        return '-'
+    if isinstance(value, float):
+        return f'{value:.2f}{unit}'
+    return f'{value}{unit}'
+
+
+def print_table(result: dict[str, Any]) -> None:
+    """The figures as a table (one column per rate)."""
+    rates = result['rates']
+    cols = list(rates)
+    rows = [('input-to-CAN latency p50 [ms]', 'latency_input_to_can_p50_ms'),
+            ('input-to-CAN latency p99 [ms]', 'latency_input_to_can_p99_ms'),
+            ('input-to-CAN latency max [ms]', 'latency_input_to_can_max_ms'),
+            ('input-to-wheel_cmd p50 [ms]', 'latency_input_to_wheel_cmd_p50_ms'),
+            ('input-to-wheel_cmd p99 [ms]', 'latency_input_to_wheel_cmd_p99_ms'),
+            ('floor (3 hops) p50 [ms]', 'floor_p50_ms'),
+            ('floor (3 hops) p99 [ms]', 'floor_p99_ms'),
+            ('p99 / floor p99 [-]', 'latency_p99_over_floor'),
+            ('missed cycles', 'missed_cycles'),
+            ('input samples lost in the chain', 'chain_lost_samples'),
+            ('longest torque-frame gap [ms]', 'torque_frame_longest_gap_ms'),
+            ('CAN frames/s', 'can_frames_per_s'),
+            ('CAN bus load at 500 kbit/s [%]', 'can_bus_load_pct'),
+            ('recorder dropped', 'recorder_dropped'),
+            ('measured window [s]', 'window_s')]
+    width = max(len(r[0]) for r in rows) + 2
+    print(f'{"":<{width}}' + ''.join(f'{c + " Hz":>14}' for c in cols))
+    for label, key in rows:
+        print(f'{label:<{width}}' + ''.join(f'{_fmt(rates[c].get(key)):>14}' for c in cols))
+    nodes = sorted({n for c in cols for n in rates[c].get('cpu_percent', {})})
+    for n in nodes:
+        print(f'{"CPU " + n + " [% core]":<{width}}'
+              + ''.join(f'{_fmt(rates[c].get("cpu_percent", {}).get(n)):>14}' for c in cols))
+    for key, value in result.items():
+        if key.startswith(('trip_', 'offline_')):
+            print(f'{key:<{width}}{_fmt(value):>14}')
+    m = result['machine']
+    print(f'machine: {m["cpu"]}, {m["cores"]} cores, Linux {m["kernel"]}, '
+          f'Python {m["python"]}, load average {m["load_average_1min"]:.2f}')
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the benchmark; print the table; write ``--json``."""
+    rates = args.rate or [200.0, 500.0]
+    result: dict[str, Any] = {'machine': machine(), 'duration_s': args.duration, 'rates': {}}
+    code = 0
+    with tempfile.TemporaryDirectory(prefix='wmds-bench-') as tmpdir:
+        tmp = Path(tmpdir)
+        for rate in rates:
+            figures = measure_rate(rate, args.duration, args.profile, args.verbose, tmp)
+            result['rates'][f'{rate:g}'] = figures
+            if figures.get('session_exit_code'):
+                code = 1
+        if not args.no_trips:
+            result.update({f'trip_{k}' if not k.startswith('trip_') else k: v
+                           for k, v in trip_latencies().items()})
+        if not args.no_offline:
+            result.update(offline_speed(tmp))
+    # cli.md's keys at the top level: the first rate (200 Hz, the target's rate).
+    first = result['rates'][f'{rates[0]:g}']
+    for key in ('latency_input_to_can_p50_ms', 'latency_input_to_can_p99_ms',
+                'latency_input_to_can_max_ms', 'floor_p50_ms', 'floor_p99_ms',
+                'missed_cycles', 'can_frames_per_s', 'can_bus_load_pct', 'recorder_dropped'):
+        if key in first:
+            result[key] = first[key]
+    print_table(result)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + '\n')
+        print(f'figures written to {args.json}')
+    return code

@@ -2,13 +2,20 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from wmds_common.core.vehicle import GRAVITY, VehicleParams
-from wmds_motion_control.core.allocation import (allocate, friction_demand, Geometry,
-                                                 translational_forces, wheel_forces,
-                                                 wheel_loads, yaw_forces)
+from wmds_motion_control.core.allocation import (
+    allocate,
+    friction_demand,
+    Geometry,
+    translational_forces,
+    wheel_forces,
+    wheel_loads,
+    yaw_forces,
+)
 
 PROTOTYPE = VehicleParams(1302.0, 0.481, 2.30, 1177.0, 2.1, 0.15, 5.0, 1200.0, 1200.0, 1.0)
 WORST = VehicleParams(2272.0, 0.67, 3.22, 1648.0, 2.94, 0.15, 5.0, 1200.0, 1200.0, 1.0)

@@ -3,14 +3,20 @@
 import dataclasses
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from wmds_common.core.vehicle import VehicleParams
 from wmds_motion_control.core.config import MotionControlConfig, Setup
-from wmds_motion_control.core.control import (Level, limit_messages, MeasuredState,
-                                              MotionController, plan_drive,
-                                              YawAccelEstimator)
+from wmds_motion_control.core.control import (
+    Level,
+    limit_messages,
+    MeasuredState,
+    MotionController,
+    plan_drive,
+    YawAccelEstimator,
+)
 
 PROTOTYPE = VehicleParams(1302.0, 0.481, 2.30, 1177.0, 2.1, 0.15, 5.0, 1200.0, 1200.0, 1.0)
 

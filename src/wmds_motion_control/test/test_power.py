@@ -1,10 +1,18 @@
 """Power and energy (method.md §4, [10])."""
 
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from wmds_motion_control.core.power import (battery_power, energy, power_series, PowerMeter,
-                                            steer_power, steer_rates, traction_power)
+from wmds_motion_control.core.power import (
+    battery_power,
+    energy,
+    power_series,
+    PowerMeter,
+    steer_power,
+    steer_rates,
+    traction_power,
+)
 
 
 @given(st.floats(-1e5, 1e5))

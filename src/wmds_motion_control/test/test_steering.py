@@ -2,15 +2,23 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from wmds_common.core.vehicle import VehicleParams
 from wmds_motion_control.core.allocation import Geometry
-from wmds_motion_control.core.steering import (hub_velocities, rate_limit_series,
-                                               slip_residual, solve_slip_angle, steer_targets,
-                                               TIE_MARGIN, unwrap_series, unwrap_step,
-                                               wrap_angle)
+from wmds_motion_control.core.steering import (
+    hub_velocities,
+    rate_limit_series,
+    slip_residual,
+    solve_slip_angle,
+    steer_targets,
+    TIE_MARGIN,
+    unwrap_series,
+    unwrap_step,
+    wrap_angle,
+)
 
 PROTOTYPE = VehicleParams(1302.0, 0.481, 2.30, 1177.0, 2.1, 0.15, 5.0, 1200.0, 1200.0, 1.0)
 G = Geometry.from_vehicle(PROTOTYPE)

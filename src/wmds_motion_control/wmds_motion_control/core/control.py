@@ -32,7 +32,7 @@ exceeds ``wheel_torque_max``, all three torques are scaled by one factor (their
 ratios kept) and the flag is raised.
 """
 
-from __future__ import annotations  # noqa: I001 (flake8 google order: names case-insensitive)
+from __future__ import annotations
 
 from dataclasses import dataclass
 import enum
@@ -44,12 +44,20 @@ from wmds_common.core.vehicle import VehicleParams
 
 from .allocation import allocate, Geometry
 from .config import MotionControlConfig, Setup
-from .steering import (hub_accelerations, hub_velocities, rate_limit_series, steer_targets,
-                       travel_direction_rate, unwrap_series, unwrap_step, wrap_half_turn)
+from .steering import (
+    hub_accelerations,
+    hub_velocities,
+    rate_limit_series,
+    steer_targets,
+    travel_direction_rate,
+    unwrap_series,
+    unwrap_step,
+    wrap_half_turn,
+)
 
 __all__ = ['Level', 'LimitFlags', 'LimitMessage', 'MeasuredState', 'MotionResult',
            'MotionController', 'YawAccelEstimator', 'DrivePlan', 'plan_drive',
-           'limit_messages', 'wheel_tasks']
+           'limit_messages', 'wheel_tasks', 'LIMIT_KEYS']
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -97,10 +97,10 @@ def parse_safety_state(msg: DiagnosticArray) -> SafetyView:
         words = status.message.upper().replace(':', ' ').replace(',', ' ').split()
         state = next((s for s in _STATES if s in words), '')
     cause = ''
-    for key in ('trip_cause', 'cause', 'trip'):
+    for key in ('trip_message', 'trip_cause', 'cause'):
         if values.get(key):
             cause = values[key]
-            if values.get('trip_detail'):
+            if key == 'trip_cause' and values.get('trip_detail'):
                 cause += f': {values["trip_detail"]}'
             break
     if not cause and state == 'TRIPPED':

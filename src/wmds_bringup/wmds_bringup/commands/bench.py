@@ -246,16 +246,19 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     from wmds_common.core.profiles import load_profile
     from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
-    from ..core.session import plan_session, SessionOptions
+    from ..core.session import ParamOverride, plan_session, SessionOptions
     from ..graph import GraphRunner
     from .run import lp_tuning_for, RECORDER_PATH_PARAM, WATCHDOG_EXPECTED_PARAM
 
     domain = unique_domain_id()
     env = graph_env(domain)
     profile = load_profile(profile_name)
+    # The bridge's latency percentiles over the whole measuring window.
+    window = str(int(min(max(rate * duration, 10), 1_000_000)))
     options = SessionOptions(maneuver='urban', setup='dynCLC', rate=rate,
                              can_channel=unique_can_channel(),
-                             record=tmp / f'bench_{rate:g}.mcap')
+                             record=tmp / f'bench_{rate:g}.mcap',
+                             params=(ParamOverride('can_bridge', 'latency_window', window),))
     plan = plan_session(options, profile.for_node('/**'),
                         lp_tuning=lp_tuning_for('urban', 1.0),
                         recorder_path_param=RECORDER_PATH_PARAM,

@@ -86,30 +86,14 @@ def parse_prefixes(items: list[str]) -> dict[str, list[str]]:
 
 
 def lp_tuning_for(maneuver: str, scaling: float) -> tuple[float, float] | None:
-    """The study's low-pass (d, T) for a manoeuvre (method.md §2.1), or None.
+    """The study's low-pass (d [-], T [s]) for a manoeuvre (method.md §2.1), or None.
 
     From ``wmds_mca``'s ``study_tuning(maneuver, scaling)``; None when the
-    manoeuvre has no study tuning (the profile's values apply) or the function is
-    not available.
+    manoeuvre has no study tuning: the profile's values apply.
     """
-    study_tuning = None
-    for module in ('wmds_mca.core.tuning', 'wmds_mca.core.mca', 'wmds_mca.core.filters',
-                   'wmds_mca.core', 'wmds_mca'):
-        try:
-            mod = __import__(module, fromlist=['study_tuning'])
-        except ImportError:
-            continue
-        study_tuning = getattr(mod, 'study_tuning', None)
-        if study_tuning is not None:
-            break
-    if study_tuning is None:
-        return None
+    from wmds_mca.core.maneuvers import study_tuning
     tuning = study_tuning(maneuver, scaling)
-    if tuning is None:
-        return None
-    if isinstance(tuning, tuple | list):
-        return float(tuning[0]), float(tuning[1])
-    return float(tuning.d), float(tuning.T)  # a small dataclass
+    return None if tuning is None else (float(tuning[0]), float(tuning[1]))
 
 
 #: Parameter names of other nodes the runner sets (their packages' READMEs).

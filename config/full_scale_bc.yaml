@@ -95,3 +95,35 @@ motion_control:
     # Power model (method.md §4)
     drive_efficiency: 0.8                 # η [-]
     recuperation_power_min: -29000.0      # P_min, maximum recuperation [W]
+
+vehicle_input:
+  ros__parameters:
+    # t_junction, t_junction_6, eight_track, eight_track_slow, urban, csv:PATH, mcap:PATH
+    maneuver: t_junction
+    rate: 200.0                 # /vehicle/imu rate [Hz]
+    autostart: true             # start once /vehicle/imu has a subscriber (false: ~/start)
+    seed: 1                     # seed of the synthetic urban drive
+
+mca:
+  ros__parameters:
+    # Ideal MCA (method.md §2). The T-junctions and the urban drive run with the study's
+    # tuning (method.md §2.1) when `wmds run` / `wmds analyze` start them; these values
+    # serve every other input: d = 1.49, T = 1.6 s, the urban drive's first set.
+    scaling: 1.0                # k [-]
+    yaw_scaling: 1.0            # [-]
+    lp_damping: 1.49            # d [-]
+    lp_time_constant: 1.6       # T [s]
+    tau_v: 4.49                 # washout velocity time constant [s]
+    tau_d: 19.77                # washout displacement time constant [s]
+    stability_margin_c: 0.5     # tau_d·tau_v > 4 T²/c [4]: accepts every set of the study
+    tilt_rate_limit: 0.10472    # 6 °/s [rad/s]; |d a_tilt/dt| <= g · limit
+    tilt_max_accel: 3.92266     # 0.4 g, about 24° of tilt [m/s²]
+    bypass: false               # true: no tilt, no washout (8-track, motion control alone)
+    tilt_accel_limiter: false   # optional second-order limiter (changes the cue)
+    tilt_accel_limit: 0.10472   # 6 °/s² [rad/s²], used by the optional limiter only
+    tilt_convention: cabin_attitude   # /mca/tilt as ISO 8855 cabin roll/pitch; or method_formula
+    input_rate: 200.0           # nominal /vehicle/imu rate; the low-pass is discretised for it [Hz]
+    input_max_age: 0.1          # older /vehicle/imu stamps are dropped [s]
+    input_accel_max: 30.0       # larger |a_x| or |a_y| is dropped [m/s²]
+    input_yaw_rate_max: 3.0     # larger |yaw rate| is dropped [rad/s]
+    odom_timeout: 0.1           # no /wmds/odom for longer: ERROR, the washout cannot work [s]

@@ -21,7 +21,7 @@ Examples
 >>> r = fence.check((0.0, 0.0), (5.0, 0.0))
 >>> round(r.stopping_distance, 3), round(r.clearance, 3), r.inside
 (3.0, 6.5, True)
->>> fence.check((6.0, 0.0), (5.0, 0.0)).inside
+>>> fence.check((7.0, 0.0), (5.0, 0.0)).inside
 False
 """
 
@@ -61,7 +61,7 @@ def stopping_distance(speed: float, t_latency: float, a_stop: float) -> float:
 
     Examples
     --------
-    >>> stopping_distance(2.0, 0.1, 5.0)
+    >>> round(stopping_distance(2.0, 0.1, 5.0), 9)
     0.6
     """
     if not (math.isfinite(speed) and speed >= 0.0):
@@ -163,8 +163,8 @@ def polygon_problems(flat: Sequence[float], name: str = 'workspace_polygon') -> 
     --------
     >>> polygon_problems([0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0])
     []
-    >>> polygon_problems([0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 1.0])[0][:60]
-    'workspace_polygon: edge 0 (0, 0)-(1, 1) crosses edge 2 (1, 0'
+    >>> polygon_problems([0.0, 0.0, 2.0, 2.0, 2.0, 0.0, 0.0, 1.0])[0][:60]
+    'workspace_polygon: edge 0 (0, 0)-(2, 2) crosses edge 2 (2, 0'
     """
     values = list(flat)
     if len(values) % 2:
@@ -334,11 +334,9 @@ class Geofence:
         start_inside = point_in_polygon((px, py), self.vertices)
         stop_inside = point_in_polygon(stop, self.vertices)
         distance = self.boundary_distance((px, py), stop)
-        if start_inside and stop_inside and distance > 0.0:
-            clearance = distance - self.margin
-        else:
-            clearance = -self.margin - distance
-        inside = clearance >= 0.0
+        path_inside = start_inside and stop_inside and distance > 0.0
+        clearance = distance - self.margin if path_inside else -self.margin - distance
+        inside = path_inside and clearance >= 0.0
         detail = ''
         if not inside:
             where = (f'the base at ({px:.2f}, {py:.2f}) m is outside the workspace'

@@ -1,0 +1,110 @@
+"""The relay drivers behind one interface: none, can_keepalive on a real bus, gpio."""
+
+import importlib.util
+import time
+
+import pytest
+from wmds_common.core.params import validate_values
+from wmds_common.core.profiles import load_profile
+from wmds_safety.core import relay_protocol as rp
+import wmds_safety.relay as relay
+from wmds_safety.testing import RelayModuleBus
+from wmds_safety.watchdog_node import SPECS
+
+
+def _params(**kw: object) -> dict:
+    values = validate_values(SPECS, load_profile('prototype').for_node('watchdog'))
+    values.update(kw)
+    return values
+
+
+def test_unknown_driver_is_refused() -> None:
+    with pytest.raises(ValueError, match='relay_driver'):
+        relay.make_relay_driver('serial', _params())
+
+
+def test_none_driver_feeds_and_opens() -> None:
+    with relay.make_relay_driver('none', _params(), slack=0.005) as driver:
+        assert not driver.has_feedback
+        assert driver.keep_alive(0.0) and driver.feeding
+        assert not driver.keep_alive(0.010)  # 10 ms < 20 - 5 ms
+        assert driver.keep_alive(0.016)
+        assert driver.poll().status == rp.RelayStatus(relay_closed=True, estop_pressed=False)
+        driver.open_relay()
+        assert not driver.feeding and driver.poll().status.relay_closed is False
+        assert driver.counter == 2
+    with pytest.raises(relay.RelayDriverError, match='after shutdown'):
+        driver.keep_alive(1.0)
+    driver.shutdown()  # twice is fine
+
+
+@pytest.mark.skipif(importlib.util.find_spec('gpiod') is not None,
+                    reason='gpiod is installed: this checks the message without it')
+def test_gpio_driver_without_gpiod_names_driver_and_module() -> None:
+    with pytest.raises(relay.RelayDriverError, match='relay driver gpio: .*gpiod'):
+        relay.make_relay_driver('gpio', _params())
+
+
+def test_can_driver_against_the_module_on_a_real_bus(can_channel: str) -> None:
+    params = _params(can_channel=can_channel)
+    with RelayModuleBus(can_channel) as module:
+        driver = relay.make_relay_driver('can_keepalive', params, slack=0.005)
+        try:
+            assert driver.has_feedback
+            # status read back while open
+            assert module.wait_closed(False, 1.0)
+            feedback = None
+            for _ in range(200):
+                feedback = driver.poll()
+                if feedback.status is not None:
+                    break
+                time.sleep(0.01)
+            assert feedback is not None and feedback.status == rp.RelayStatus(False, False)
+            # keep-alives every 20 ms: the module closes after 10 valid frames
+            t0 = time.monotonic()
+            seen_closed = False
+            while time.monotonic() - t0 < 0.5:
+                driver.keep_alive(time.monotonic())
+                seen_closed |= driver.poll().status.relay_closed
+                time.sleep(0.002)
+            assert module.closed and seen_closed
+            assert 10 <= module.keepalives <= 1 + 0.5 / 0.015  # never faster than 20 - 5 ms
+            # the open command opens at once
+            driver.open_relay()
+            assert module.wait_closed(False, 1.0)
+            assert module.last_open().reason == 'open command'
+            # the emergency stop comes back in the status
+            module.press_estop(True)
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline and not driver.poll().status.estop_pressed:
+                time.sleep(0.01)
+            assert driver.poll().status.estop_pressed
+            # a malformed status frame is reported, not taken
+            module.send_raw_status(b'\x07')
+            deadline = time.monotonic() + 2.0
+            malformed: tuple = ()
+            while time.monotonic() < deadline and not malformed:
+                malformed = driver.poll().malformed
+                time.sleep(0.01)
+            assert malformed and 'DLC = 1' in malformed[0]
+        finally:
+            driver.shutdown()
+
+
+def test_a_silent_can_driver_lets_the_module_drop(can_channel: str) -> None:
+    with RelayModuleBus(can_channel) as module:
+        driver = relay.make_relay_driver('can_keepalive', _params(can_channel=can_channel),
+                                         slack=0.005)
+        try:
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 0.4:
+                driver.keep_alive(time.monotonic())
+                time.sleep(0.002)
+            assert module.closed
+            stopped = time.monotonic()  # a frozen watchdog: no more frames, no open command
+            assert module.wait_closed(False, 2.0)
+            event = module.last_open()
+            assert 'no valid keep-alive' in event.reason
+            print(f'module dropped {1e3 * (event.t - stopped):.1f} ms after the last call')
+        finally:
+            driver.shutdown()

@@ -161,7 +161,13 @@ class Health:
         self._conditions[key] = (level, message, time.monotonic())
         if old is None or old[0] != level or old[1] != message:
             log = self._node.get_logger()
-            (log.error if level >= ERROR else log.warning)(message)
+            # Two call sites: rclpy refuses one call site logging at two severities
+            # ('Logger severity cannot be changed between calls'), which a condition
+            # raised first as WARN then as ERROR would do.
+            if level >= ERROR:
+                log.error(message)
+            else:
+                log.warning(message)
             self.publish()
 
     def fault(self, key: str, message: str) -> None:

@@ -1,0 +1,128 @@
+"""A test-side stand-in for the six inverters, answering as bamocar.md says.
+
+Used by the bridge's tests where the plant (wmds_sim) is not started: it opens
+its own python-can bus, records every frame the bridge sends (with its receive
+time) and answers read requests once or cyclically, with the DLCs and the stuff
+byte of bamocar.md. Test hooks: make an inverter silent, set error bits, send
+raw frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import threading
+import time
+from typing import Any
+
+import can
+from wmds_common.canbus import open_bus
+from wmds_drive_can.core import bamocar
+from wmds_drive_can.core.bamocar import Reg
+
+
+@dataclass
+class Device:
+    """State of one emulated inverter."""
+
+    rx_id: int
+    tx_id: int
+    enabled: bool = False
+    errors: int = 0
+    silent: bool = False
+    values: dict[int, int] = field(default_factory=dict)
+    cyclic: dict[int, list[float]] = field(default_factory=dict)   # reg -> [period, next]
+    frames: list[tuple[float, bytes]] = field(default_factory=list)
+
+    def value(self, reg: int) -> int:
+        if reg == Reg.STATUS:
+            return (1 if self.enabled else 0) | (0 if self.errors else 1 << 4) | 1 << 14
+        if reg == Reg.ERRORS:
+            return self.errors
+        if reg in (Reg.BTB_READY, Reg.RUN_INPUT):
+            return 1
+        if reg == Reg.BUS_VOLTAGE:
+            return 18900
+        return self.values.get(reg, 0)
+
+
+class Responder:
+    """Six emulated inverters on a bus of their own (a thread)."""
+
+    def __init__(self, params: dict[str, Any], rx_ids: list[int], tx_ids: list[int]) -> None:
+        self.bus = open_bus(params)
+        self.devices = [Device(rx, tx) for rx, tx in zip(rx_ids, tx_ids, strict=True)]
+        self._by_rx = {d.rx_id: d for d in self.devices}
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='test-responder', daemon=True)
+        self._thread.start()
+
+    def _reply(self, dev: Device, reg: int) -> None:
+        info = bamocar.REGISTERS.get(reg)
+        if info is None or dev.silent:
+            return
+        data = bamocar.encode_reply(reg, dev.value(reg))
+        self.bus.send(can.Message(arbitration_id=dev.tx_id, data=data, is_extended_id=False))
+
+    def _handle(self, msg: can.Message, t: float) -> None:
+        dev = self._by_rx.get(msg.arbitration_id)
+        if dev is None or dev.silent or msg.is_remote_frame:
+            return
+        data = bytes(msg.data)
+        with self._lock:
+            dev.frames.append((t, data))
+        cmd = bamocar.decode_command(data)
+        reg = int(cmd.reg)
+        if reg == Reg.READ_REQUEST:
+            request = bamocar.decode_read_request(data)
+            if request.stop:
+                dev.cyclic.pop(int(request.reg), None)
+            elif request.once:
+                self._reply(dev, int(request.reg))
+            else:
+                dev.cyclic[int(request.reg)] = [request.period_ms * 1e-3, t]
+        elif reg == Reg.MODE:
+            dev.enabled = cmd.value == bamocar.MODE_ENABLE and not dev.errors
+        elif reg == Reg.CLEAR_ERRORS and not dev.enabled:
+            dev.errors = 0
+        elif reg == Reg.TORQUE_SETPOINT:
+            dev.values[Reg.TORQUE_ACTUAL] = cmd.value if dev.enabled else 0
+            dev.values[reg] = cmd.value
+        elif reg == Reg.POSITION_SETPOINT:
+            dev.values[Reg.ACTUAL_POSITION] = cmd.value
+            dev.values[reg] = cmd.value
+        else:
+            dev.values[reg] = cmd.value
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self.bus.recv(timeout=0.002)
+            t = time.monotonic()
+            if msg is not None:
+                try:
+                    self._handle(msg, t)
+                except (bamocar.CodecError, can.CanError):
+                    pass
+            for dev in self.devices:
+                for reg, slot in list(dev.cyclic.items()):
+                    if t >= slot[1]:
+                        slot[1] = max(slot[1] + slot[0], t)
+                        if dev.errors and reg == Reg.STATUS:
+                            dev.enabled = False
+                        self._reply(dev, reg)
+
+    def send_raw(self, can_id: int, data: bytes, **kwargs: Any) -> None:
+        """Put any frame on the bus (malformed-frame tests)."""
+        self.bus.send(can.Message(arbitration_id=can_id, data=data,
+                                  is_extended_id=kwargs.pop('is_extended_id', False),
+                                  **kwargs))
+
+    def frames(self, index: int) -> list[tuple[float, bytes]]:
+        """What inverter ``index`` received so far: (monotonic time, data)."""
+        with self._lock:
+            return list(self.devices[index].frames)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.bus.shutdown()

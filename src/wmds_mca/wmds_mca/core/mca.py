@@ -73,6 +73,7 @@ from .types import FloatArray
 
 __all__ = [
     'GRAVITY', 'PERCEPTION_TILT_RATE', 'PERCEPTION_TILT_ACCEL', 'TILT_CONVENTIONS', 'MCA_SPECS',
+    'MCA_INPUT_SPECS', 'MCA_NODE_SPECS',
     'McaParams', 'BaseState', 'McaOutput', 'Mca', 'LowPass', 'LpTuning', 'ViolationCount',
     'PerceptionMonitor', 'stability_problems', 'mca_problems', 'discretize_lowpass',
     'tilt_angles', 'earth_to_ds', 'pretune', 'scale_tuning', 'step_response',
@@ -129,6 +130,25 @@ MCA_SPECS: tuple[ParamSpec, ...] = (
               'nominal rate of /vehicle/imu; the low-pass is discretised for 1/input_rate [Hz]',
               default=200.0, lower=1.0, upper=2000.0, unit='Hz', read_only=True),
 )
+
+
+#: Input checks of the mca node (issue 2 item 7); not part of the algorithm.
+MCA_INPUT_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('input_max_age', 'float',
+              '/vehicle/imu samples with a stamp older than this (or as far ahead) are '
+              'dropped [s]', default=0.1, lower=0.001, upper=10.0, unit='s', read_only=True),
+    ParamSpec('input_accel_max', 'float',
+              'samples with a larger |a_x| or |a_y| are dropped [m/s²]', default=30.0,
+              lower=1.0, upper=100.0, unit='m/s²', read_only=True),
+    ParamSpec('input_yaw_rate_max', 'float', 'samples with a larger |yaw rate| are dropped '
+              '[rad/s]', default=3.0, lower=0.1, upper=20.0, unit='rad/s', read_only=True),
+    ParamSpec('odom_timeout', 'float',
+              'no /wmds/odom for longer is an ERROR: the washout cannot work [s]', default=0.1,
+              lower=0.005, upper=10.0, unit='s', read_only=True),
+)
+
+#: Every parameter of the mca node.
+MCA_NODE_SPECS: tuple[ParamSpec, ...] = MCA_SPECS + MCA_INPUT_SPECS
 
 
 def stability_problems(tau_v: float, tau_d: float, lp_time_constant: float,

@@ -337,7 +337,7 @@ def test_bus_that_cannot_open_is_an_error_and_retried(
 def test_bus_down_and_up_is_survived(bus: dict[str, Any], responder: Responder,
                                      graph_env: dict[str, str], probe: Probe,
                                      profile_path: str) -> None:
-    """socketcan only (root needed): vcan0 taken down (sends fail), then up again."""
+    """Take vcan0 down (sends fail), then up again: socketcan only, root needed."""
     if bus['can_interface'] != 'socketcan' or os.geteuid() != 0:
         pytest.skip('needs vcan0 and root to take the link down')
     probe.subscribe(DIAGNOSTICS, DiagnosticArray, 50)

@@ -35,7 +35,7 @@ __all__ = [
     'steer_torque', 'LEVEL_OK', 'LEVEL_WARN', 'LEVEL_ERROR',
 ]
 
-#: Diagnostic levels (the values of diagnostic_msgs/DiagnosticStatus).
+#: Diagnostic levels (the values of the ROS DiagnosticStatus message).
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 
 #: Cyclic feedback at start-up: speed, position, applied torque, current, status,

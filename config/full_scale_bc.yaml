@@ -127,3 +127,26 @@ mca:
     input_accel_max: 30.0       # larger |a_x| or |a_y| is dropped [m/s²]
     input_yaw_rate_max: 3.0     # larger |yaw rate| is dropped [rad/s]
     odom_timeout: 0.1           # no /wmds/odom for longer: ERROR, the washout cannot work [s]
+
+plant:
+  ros__parameters:
+    # simulated plant (wmds_sim, src/wmds_sim/README.md); the vehicle, CAN, inverter
+    # and relay values come from the '/**' section above
+    tire_set: press_on_band       # the prototype's press-on band tires
+    tire_friction_scale: 1.0      # road surface: scales the tire's peak friction [-]
+    wheel_inertia: 1.1            # wheel + motor rotor through the gearbox (5²) [kg m²]
+    torque_time_constant: 0.001   # motor torque lag, closed current loop [s]
+    steer_mode: position          # steer drives: 0x6E with their own position loop
+    steer_bandwidth: 120.0        # position loop gain = small-signal bandwidth [1/s]
+    steer_speed_gain: 400.0       # speed loop gain [1/s]
+    release_delay: 0.02           # relay open -> pads carry the base [s]
+    pad_friction: 0.7             # μ_pad (method.md §6: 0.7-1.0) [-]
+    brake_reset_delay: 0.5        # relay closed at rest -> wheels carry again [s]
+    start_on_pads: true           # power-up with the relay open: the base sits on its pads
+    bus_voltage: 532.8            # DC bus, 144 Li-Po cells nominal [V]
+    boot_can_timeout_ms: 65535    # 0xD0 before the bridge writes it: off
+    sensor_rate: 200.0            # /wmds/odom and /wmds/imu [Hz]
+    sensor_delay: 0.0             # measurement delay [s]
+    accel_noise_std: 0.0          # [m/s²]
+    gyro_noise_std: 0.0           # [rad/s]
+    step_timer_rate: 200.0        # timer running the 1 ms steps [Hz]

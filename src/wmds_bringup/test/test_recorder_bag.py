@@ -3,14 +3,27 @@
 from pathlib import Path
 import sys
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-from wmds_bringup.core.bag import (adapt_qos, BagWriter, qos_profiles_yaml, QosOffer,
-                                   read_bag, RequestedQos, rosbag2_metadata_yaml)
-from wmds_bringup.core.bag_defs import (ament_prefixes, DefinitionError, DefinitionSource,
-                                        DELIMITER, split_type_name)
+from wmds_bringup.core.bag import (
+    adapt_qos,
+    BagWriter,
+    qos_profiles_yaml,
+    QosOffer,
+    read_bag,
+    RequestedQos,
+    rosbag2_metadata_yaml,
+)
+from wmds_bringup.core.bag_defs import (
+    ament_prefixes,
+    DefinitionError,
+    DefinitionSource,
+    DELIMITER,
+    split_type_name,
+)
 import yaml
 
 PREFIXES = ament_prefixes(sys.prefix)

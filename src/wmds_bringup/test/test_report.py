@@ -137,7 +137,8 @@ def circle(tmp_path_factory):
 
 def test_displacement_is_the_circle_geometry(circle):
     keys, _, info = circle
-    assert keys['duration_s'] == pytest.approx((info['n'] - 1) * info['dt'], abs=1e-6)
+    # Each sample holds for one interval (metrics.duration_stats).
+    assert keys['duration_s'] == pytest.approx(info['n'] * info['dt'], abs=1e-6)
     assert keys['displacement_max_m'] == pytest.approx(2.0 * R, rel=1e-5)
     # Uniform motion on the circle: d = 2 R sin(θ/2), θ uniform, so the q-quantile is
     # 2 R sin(q π / 2) and the mean 4 R / π.
@@ -272,10 +273,10 @@ def test_bad_arguments_exit_non_zero_and_name_the_file(tmp_path, capsys):
     assert 'junk.mcap' in capsys.readouterr().err
 
 
-def test_uniform_grid_and_stats():
-    from wmds_bringup.core.report import stats, uniform_grid
+def test_uniform_grid_spans_the_samples_at_their_median_interval():
+    from wmds_bringup.core.report import uniform_grid
     grid, dt = uniform_grid(np.array([0.0, 0.01, 0.02, 0.031, 0.04]))
     assert dt == pytest.approx(0.01) and grid.size == 5
-    mx, mean, q90 = stats(np.array([1.0, 2.0, np.nan, 3.0, np.inf]))
-    assert (mx, mean) == (3.0, 2.0) and q90 == pytest.approx(2.8)
-    assert all(math.isnan(v) for v in stats(np.array([np.nan])))
+    assert grid[0] == 0.0 and grid[-1] == pytest.approx(0.04)
+    grid, dt = uniform_grid(np.array([1.0]))
+    assert dt == 0.0 and grid.size == 1

@@ -60,13 +60,19 @@ from typing import Any
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
-
 from wmds_common.core.params import ConfigError, ParamSpec
 from wmds_common.core.vehicle import VEHICLE_SPECS
 from wmds_common.node import run_node, WmdsNode
 
-from .core.bag import (adapt_qos, BagWriter, COMPRESSIONS, INFINITE_NS, qos_profiles_yaml,
-                       QosOffer, RequestedQos)
+from .core.bag import (
+    adapt_qos,
+    BagWriter,
+    COMPRESSIONS,
+    INFINITE_NS,
+    qos_profiles_yaml,
+    QosOffer,
+    RequestedQos,
+)
 from .core.bag_defs import ament_prefixes, DefinitionError, DefinitionSource
 
 __all__ = ['RECORDER_SPECS', 'Recorder', 'main', 'default_session_path']

@@ -82,9 +82,10 @@ def make_report(bag: Path, out: Path, profile: str | None = None,
     ValueError
         The file is not an MCAP file, or the profile is refused.
     """
-    from wmds_common import topics as T
     from wmds_common.core.profiles import load_profile
     from wmds_common.core.vehicle import VehicleParams
+
+    from wmds_common import topics
 
     from ..core.bag import BagReadResult, iter_bag
     from ..core.report import collect, render_markdown, summarize, Topics
@@ -92,11 +93,12 @@ def make_report(bag: Path, out: Path, profile: str | None = None,
 
     if not bag.is_file():
         raise FileNotFoundError(f'bag {bag} does not exist')
-    names = Topics(odom=T.ODOM, imu=T.IMU, joint_states=T.DRIVE_JOINT_STATES,
-                   wheel_cmd=T.WHEEL_CMD, accel_ref=T.ACCEL_REF, tilt=T.TILT,
-                   safety_state=T.SAFETY_STATE, diagnostics=T.DIAGNOSTICS, rosout='/rosout',
-                   parameter_events='/parameter_events', drive_joints=T.DRIVE_JOINTS,
-                   steer_joints=T.STEER_JOINTS)
+    tp = topics
+    names = Topics(odom=tp.ODOM, imu=tp.IMU, joint_states=tp.DRIVE_JOINT_STATES,
+                   wheel_cmd=tp.WHEEL_CMD, accel_ref=tp.ACCEL_REF, tilt=tp.TILT,
+                   safety_state=tp.SAFETY_STATE, diagnostics=tp.DIAGNOSTICS, rosout='/rosout',
+                   parameter_events='/parameter_events', drive_joints=tp.DRIVE_JOINTS,
+                   steer_joints=tp.STEER_JOINTS)
     result = BagReadResult()
 
     def messages() -> Any:

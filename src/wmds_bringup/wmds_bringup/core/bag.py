@@ -441,7 +441,7 @@ def iter_bag(source: str | os.PathLike[str] | BinaryIO, result: BagReadResult | 
     factory = DecoderFactory()
     decoders: dict[int, Any] = {}
     own = not hasattr(source, 'read')
-    stream: BinaryIO = open(source, 'rb') if own else source  # type: ignore[arg-type]
+    stream: BinaryIO = open(source, 'rb') if own else source  # type: ignore[arg-type,assignment]
     try:
         records = StreamReader(io.BufferedReader(_NonSeekable(stream))).records
         while True:

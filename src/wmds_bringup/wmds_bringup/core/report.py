@@ -3,7 +3,8 @@
 Pure: :class:`SessionData` collects the series of one session from decoded
 messages (:func:`collect`, fed by :func:`wmds_bringup.core.bag.iter_bag`);
 :func:`summarize` turns them into the keys of cli.md (``summary.json``) and the
-detail tables of ``report.md``. The figures are those of ``wmds analyze``, from
+detail tables of ``report.md``. The figures are those of ``wmds analyze``,
+computed by the same functions (:mod:`wmds_bringup.core.metrics`), from
 measurements instead of the ideal integration:
 
 - displacement, speed: /wmds/odom (pose in ``odom``, twist in ``base_link``);
@@ -36,8 +37,10 @@ from numpy.typing import NDArray
 from wmds_common.core.vehicle import VehicleParams
 from wmds_motion_control.core import allocation, power
 
-__all__ = ['Topics', 'SessionData', 'collect', 'Summary', 'summarize', 'stats',
-           'uniform_grid', 'render_markdown', 'EFFICIENCY', 'POWER_MIN']
+from . import metrics
+
+__all__ = ['Topics', 'SessionData', 'collect', 'Summary', 'summarize', 'uniform_grid',
+           'render_markdown', 'EFFICIENCY', 'POWER_MIN']
 
 FloatArray = NDArray[np.float64]
 
@@ -232,15 +235,6 @@ def _diagnostics(data: SessionData, msg: Any, log_ns: int) -> None:
             data.setup = values['setup']
 
 
-def stats(values: FloatArray) -> tuple[float, float, float]:
-    """(max, mean, Q90) of the finite values [unit of the values]; NaN when none."""
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return math.nan, math.nan, math.nan
-    return float(v.max()), float(v.mean()), float(np.percentile(v, 90.0))
-
-
 def uniform_grid(t: FloatArray) -> tuple[FloatArray, float]:
     """A uniform time grid over ``t`` at its median sample interval: ``(grid, dt)``."""
     steps = np.diff(t)
@@ -288,13 +282,6 @@ class Summary:
     series: dict[str, Any] = field(default_factory=dict)
 
 
-def _put(keys: dict[str, Any], prefix: str, unit: str, values: tuple[float, float, float],
-         scale: float = 1.0) -> None:
-    for label, v in zip(('max', 'mean', 'q90'), values):
-        if math.isfinite(v):
-            keys[f'{prefix}_{label}_{unit}' if unit else f'{prefix}_{label}'] = v * scale
-
-
 def summarize(data: SessionData, vehicle: VehicleParams | None,
               tilt_rate_limit: float | None = None) -> Summary:
     """Compute every figure the session's data allow.
@@ -315,27 +302,20 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
     odom_t, odom = data.arrays('odom')
     imu_t, imu = data.arrays('imu')
     if odom_t.size >= 2:
-        keys['duration_s'] = float(odom_t[-1] - odom_t[0])
-        dist = np.hypot(odom[:, 0], odom[:, 1])
-        d_max, d_mean, _ = stats(dist)
-        keys['displacement_max_m'] = d_max
-        keys['displacement_mean_m'] = d_mean
-        for q in (80, 90, 95):
-            keys[f'displacement_q{q}_m'] = float(np.percentile(dist, q))
-        speed = np.hypot(odom[:, 3], odom[:, 4])
-        v_max, v_mean, v_q90 = stats(speed)
-        keys.update(velocity_max_mps=v_max, velocity_mean_mps=v_mean, velocity_q90_mps=v_q90)
-        out.series.update(odom_t=odom_t, x=odom[:, 0], y=odom[:, 1], speed=speed,
-                          displacement=dist)
+        keys.update(metrics.duration_stats(odom_t))
+        keys.update(metrics.displacement_stats(odom[:, 0], odom[:, 1]))
+        keys.update(metrics.velocity_stats(odom[:, 3], odom[:, 4]))
+        out.series.update(odom_t=odom_t, x=odom[:, 0], y=odom[:, 1],
+                          speed=np.hypot(odom[:, 3], odom[:, 4]),
+                          displacement=metrics.displacement(odom[:, 0], odom[:, 1]))
     else:
         out.notes.append('no /wmds/odom samples: displacement and velocity left out')
     if imu_t.size >= 2:
         if 'duration_s' not in keys:
-            keys['duration_s'] = float(imu_t[-1] - imu_t[0])
-        acc = np.hypot(imu[:, 0], imu[:, 1])
-        a_max, a_mean, a_q90 = stats(acc)
-        keys.update(accel_max_mps2=a_max, accel_mean_mps2=a_mean, accel_q90_mps2=a_q90)
-        out.series.update(imu_t=imu_t, accel=acc, ax=imu[:, 0], ay=imu[:, 1])
+            keys.update(metrics.duration_stats(imu_t))
+        keys.update(metrics.accel_stats(imu[:, 0], imu[:, 1]))
+        out.series.update(imu_t=imu_t, accel=np.hypot(imu[:, 0], imu[:, 1]), ax=imu[:, 0],
+                          ay=imu[:, 1])
     else:
         out.notes.append('no /wmds/imu samples: acceleration, friction demand and '
                          'acceleration errors left out')
@@ -377,27 +357,16 @@ def _power(data: SessionData, vehicle: VehicleParams, out: Summary) -> None:
         return
     total = traction.sum(axis=1) + steer.sum(axis=1)
     p_in = power.battery_power(total, EFFICIENCY, POWER_MIN)
-    e = power.energy(p_in, dt)
-    span = dt * grid.size
-    keys = out.keys
-    abs_tr, abs_st = np.abs(traction), np.abs(steer)
-    per_wheel_tr = [stats(abs_tr[:, i]) for i in range(3)]
-    per_wheel_st = [stats(abs_st[:, i]) for i in range(3)]
-    worst_tr = max(per_wheel_tr, key=lambda s: s[0])
-    worst_st = max(per_wheel_st, key=lambda s: s[0])
-    _put(keys, 'traction_power_wheel', 'kw',
-         (worst_tr[0], max(s[1] for s in per_wheel_tr), max(s[2] for s in per_wheel_tr)),
-         1e-3)
-    _put(keys, 'steer_power_wheel', 'kw',
-         (worst_st[0], max(s[1] for s in per_wheel_st), max(s[2] for s in per_wheel_st)),
-         1e-3)
-    keys['mean_input_power_kw'] = e / span * 1e-3
-    keys['energy_kwh'] = e / 3.6e6
-    out.tables['Per-wheel power (|P|, kW)'] = [
-        ['wheel', 'traction max', 'traction mean', 'traction Q90', 'steer max', 'steer mean',
-         'steer Q90']] + [
-        [str(i + 1)] + [f'{v * 1e-3:.3f}' for v in per_wheel_tr[i] + per_wheel_st[i]]
-        for i in range(3)]
+    out.keys.update(metrics.wheel_power_stats(traction, steer))
+    out.keys.update(metrics.energy_stats(grid, p_in))
+    rows = [['wheel', 'traction max', 'traction mean', 'traction Q90', 'steer max', 'steer mean',
+             'steer Q90']]
+    for i in range(3):
+        wheel = metrics.wheel_power_stats(traction[:, i:i + 1], steer[:, i:i + 1])
+        rows.append([str(i + 1)] + [f'{wheel[f"{p}_power_wheel_{q}_kw"]:.3f}'
+                                    for p in ('traction', 'steer')
+                                    for q in ('max', 'mean', 'q90')])
+    out.tables['Per-wheel power (|P|, kW)'] = rows
     out.notes.append(f'power on a uniform grid of {dt * 1e3:.2f} ms (median interval of '
                      f'/drive/joint_states); battery side with η = {EFFICIENCY}, '
                      f'P_min = {POWER_MIN / 1e3:.0f} kW (method.md §4); steer power peaks '
@@ -420,12 +389,19 @@ def _friction(imu_t: FloatArray, imu: FloatArray, vehicle: VehicleParams, out: S
     mu = allocation.friction_demand(
         allocation.wheel_forces(accel, yaw_accel, loads, geometry), loads)
     lifted = ~np.isfinite(mu)
-    _put(out.keys, 'mu', '', stats(mu))
+    out.keys.update(metrics.friction_stats(mu))
     if lifted.any():
         out.notes.append(f'friction demand: {int(lifted.any(axis=1).sum())} samples with a '
                          'lifted wheel (load <= 0) left out of the μ figures')
-    out.tables['Friction demand per wheel (μ)'] = [['wheel', 'max', 'mean', 'Q90']] + [
-        [str(i + 1)] + [f'{v:.3f}' for v in stats(mu[:, i])] for i in range(3)]
+    rows = [['wheel', 'max', 'plateau (0.5 s)', 'mean', 'Q90']]
+    for i in range(3):
+        wheel = metrics.friction_stats(mu[:, i])
+        if wheel:
+            plateau = ('-' if lifted[:, i].any()
+                       else f'{metrics.friction_plateau(mu[:, i], dt):.3f}')
+            rows.append([str(i + 1), f'{wheel["mu_max"]:.3f}', plateau,
+                         f'{wheel["mu_mean"]:.3f}', f'{wheel["mu_q90"]:.3f}'])
+    out.tables['Friction demand per wheel (μ)'] = rows
     out.notes.append('friction demand from the measured accelerations (/wmds/imu, yaw '
                      'acceleration by differences of its yaw rate) and the force split of '
                      'method.md §3 (a)-(d)')
@@ -449,12 +425,7 @@ def _accel_errors(data: SessionData, imu_t: FloatArray, imu: FloatArray, out: Su
     measured = np.column_stack([np.interp(rt, imu_t, imu[:, 0]), np.interp(rt, imu_t, imu[:, 1]),
                                 np.interp(rt, grid, yaw_accel)])
     err = r - measured
-    for col, (prefix, unit) in enumerate((('accel_error_x', 'mps2'), ('accel_error_y', 'mps2'),
-                                          ('yaw_accel_error', 'radps2'))):
-        e = np.abs(err[:, col])
-        out.keys[f'{prefix}_mean_{unit}'] = float(e.mean())
-        out.keys[f'{prefix}_q90_{unit}'] = float(np.percentile(e, 90.0))
-        out.keys[f'{prefix}_q99_{unit}'] = float(np.percentile(e, 99.0))
+    out.keys.update(metrics.accel_error_stats(err[:, 0], err[:, 1], err[:, 2]))
     setup = data.setup or 'unknown'
     out.notes.append(f'acceleration errors |reference − measured| at the {rt.size} stamps of '
                      f'/mca/accel_ref (control set-up: {setup})')
@@ -486,9 +457,7 @@ def _latency(data: SessionData, out: Summary) -> None:
     keys = out.keys
     if data.latency_samples_ms:
         v = np.asarray(data.latency_samples_ms)
-        keys['latency_input_to_can_p50_ms'] = float(np.percentile(v, 50.0))
-        keys['latency_input_to_can_p99_ms'] = float(np.percentile(v, 99.0))
-        keys['latency_input_to_can_max_ms'] = float(v.max())
+        keys.update(metrics.latency_stats(v))
         out.notes.append(f'input-to-CAN latency over {v.size} commands (can_bridge)')
         out.series['latency_ms'] = v
     elif data.latency_final is not None:
@@ -541,15 +510,15 @@ _KEY_LABELS = (
     ('mu_mean', 'friction demand mean', '-'),
     ('mu_q90', 'friction demand Q90', '-'),
     ('tilt_rate_violations_per_min', 'tilt-rate violations', '1/min'),
-    ('accel_error_x_mean_mps2', '|a_x error| mean', 'm/s²'),
-    ('accel_error_x_q90_mps2', '|a_x error| Q90', 'm/s²'),
-    ('accel_error_x_q99_mps2', '|a_x error| Q99', 'm/s²'),
-    ('accel_error_y_mean_mps2', '|a_y error| mean', 'm/s²'),
-    ('accel_error_y_q90_mps2', '|a_y error| Q90', 'm/s²'),
-    ('accel_error_y_q99_mps2', '|a_y error| Q99', 'm/s²'),
-    ('yaw_accel_error_mean_radps2', '|yaw acceleration error| mean', 'rad/s²'),
-    ('yaw_accel_error_q90_radps2', '|yaw acceleration error| Q90', 'rad/s²'),
-    ('yaw_accel_error_q99_radps2', '|yaw acceleration error| Q99', 'rad/s²'),
+    ('accel_error_x_mean_mps2', 'a_x error (absolute) mean', 'm/s²'),
+    ('accel_error_x_q90_mps2', 'a_x error (absolute) Q90', 'm/s²'),
+    ('accel_error_x_q99_mps2', 'a_x error (absolute) Q99', 'm/s²'),
+    ('accel_error_y_mean_mps2', 'a_y error (absolute) mean', 'm/s²'),
+    ('accel_error_y_q90_mps2', 'a_y error (absolute) Q90', 'm/s²'),
+    ('accel_error_y_q99_mps2', 'a_y error (absolute) Q99', 'm/s²'),
+    ('yaw_accel_error_mean_radps2', 'yaw acceleration error (absolute) mean', 'rad/s²'),
+    ('yaw_accel_error_q90_radps2', 'yaw acceleration error (absolute) Q90', 'rad/s²'),
+    ('yaw_accel_error_q99_radps2', 'yaw acceleration error (absolute) Q99', 'rad/s²'),
     ('latency_input_to_can_p50_ms', 'input-to-CAN latency p50', 'ms'),
     ('latency_input_to_can_p99_ms', 'input-to-CAN latency p99', 'ms'),
     ('latency_input_to_can_max_ms', 'input-to-CAN latency max', 'ms'),

@@ -17,6 +17,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402 - after the backend is chosen
 import numpy as np  # noqa: E402
 
+from . import metrics  # noqa: E402
 from .report import Summary  # noqa: E402
 
 __all__ = ['write_figures']
@@ -32,9 +33,9 @@ def _save(fig: plt.Figure, folder: Path, name: str) -> str:
 
 
 def _cdf(ax: plt.Axes, values: np.ndarray, label: str | None = None) -> None:
-    v = np.sort(np.asarray(values, dtype=np.float64)[np.isfinite(values)])
+    v, p = metrics.cdf(values)
     if v.size:
-        ax.step(v, np.arange(1, v.size + 1) / v.size, where='post', label=label)
+        ax.step(v, p, where='post', label=label)
     ax.set_ylabel('fraction of samples (CDF)')
     ax.set_ylim(0.0, 1.02)
     ax.grid(True, alpha=0.3)
@@ -167,7 +168,7 @@ def time_plots(s: Summary, folder: Path) -> str | None:
     if not rows:
         return None
     fig, axes = plt.subplots(len(rows), 1, figsize=(10.0, 2.2 * len(rows)), sharex=True)
-    for ax, draw in zip(np.atleast_1d(axes), rows):
+    for ax, draw in zip(np.atleast_1d(axes), rows, strict=True):
         draw(ax)
         ax.grid(True, alpha=0.3)
     np.atleast_1d(axes)[-1].set_xlabel('time [s]')

@@ -43,7 +43,8 @@ def _stamp(t: float) -> dict:
     return {'sec': ns // 10**9, 'nanosec': ns % 10**9}
 
 
-def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = True) -> dict:
+def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = True,
+                     setup: str = 'dynCLC') -> dict:
     """Write the synthetic session; return the sample count and times."""
     defs = DefinitionSource(ament_prefixes(sys.prefix))
     n = int(round(LAPS * 2.0 * math.pi * R / V * RATE))
@@ -111,7 +112,10 @@ def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = T
                                     {'key': 'latency_input_to_can_p50_ms', 'value': '1.000'},
                                     {'key': 'latency_input_to_can_p99_ms', 'value': '2.000'},
                                     {'key': 'latency_input_to_can_max_ms',
-                                     'value': f'{peak:.3f}'}]}]}, log, log)
+                                     'value': f'{peak:.3f}'}]},
+                               {'level': 0, 'name': 'motion_control', 'message': 'OK',
+                                'hardware_id': 'motion_control',
+                                'values': [{'key': 'setup', 'value': setup}]}]}, log, log)
         end = (n - 1) * dt
         w.write_message('/safety/state', schemas['diagnostic_msgs/msg/DiagnosticArray'], {
             'header': {'stamp': _stamp(end), 'frame_id': ''},
@@ -235,14 +239,15 @@ def test_report_files_and_only_cli_keys(circle):
 
 def test_missing_inputs_leave_keys_out_never_faked(tmp_path):
     bag = tmp_path / 'bare.mcap'
-    write_circle_bag(bag, vehicle_record=False, attach_profile=False)
+    write_circle_bag(bag, vehicle_record=False, attach_profile=False, setup='kinOLC')
     out = tmp_path / 'report'
     assert wmds(['report', str(bag), '--out', str(out)]) == 0
     keys = json.loads((out / 'summary.json').read_text())
     assert 'displacement_max_m' in keys
     for k in ('traction_power_wheel_max_kw', 'energy_kwh', 'mu_max',
-              'tilt_rate_violations_per_min'):
+              'tilt_rate_violations_per_min', 'accel_error_x_q99_mps2'):
         assert k not in keys
+    assert not (out / 'cdf_accel_error.png').exists()
     assert 'vehicle parameters unknown' in (out / 'report.md').read_text()
     # The same bag with the vehicle from a profile.
     assert wmds(['report', str(bag), '--out', str(out), '--profile', 'prototype']) == 0

@@ -16,8 +16,9 @@ measurements instead of the ideal integration:
   energy with η and the recuperation limit of method.md §4;
 - friction demand: the force split of method.md §3 (a)-(d) applied to the
   measured accelerations (:mod:`wmds_motion_control.core.allocation`);
-- acceleration errors: /mca/accel_ref minus the measured accelerations at the
-  reference's stamps;
+- acceleration errors (closed-loop set-ups, or when the set-up is unknown):
+  /mca/accel_ref minus the measured accelerations at the reference's stamps; the
+  set-up is the ``setup`` value of motion_control on /diagnostics;
 - input-to-CAN latency: the can_bridge's figures on /diagnostics (or its final
   summary on /rosout); trip cause: /safety/state.
 
@@ -326,7 +327,10 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
         _power(data, vehicle, out)
         if imu_t.size >= 2:
             _friction(imu_t, imu, vehicle, out)
-    if imu_t.size >= 2 and len(data.ref_t) >= 2:
+    if data.setup.endswith('OLC'):
+        out.notes.append(f'open-loop set-up ({data.setup}): acceleration errors not reported '
+                         '(method.md §8 reports them for closed-loop runs)')
+    elif imu_t.size >= 2 and len(data.ref_t) >= 2:
         _accel_errors(data, imu_t, imu, out)
     _tilt(data, tilt_rate_limit, out)
     _latency(data, out)

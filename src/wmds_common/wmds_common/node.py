@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import array
 from collections.abc import Callable, Iterable, Sequence
 import math
 import sys
@@ -213,6 +214,14 @@ class Health:
         self._diag_pub.publish(msg)
 
 
+def _plain(value: Any) -> Any:
+    """A parameter value as the spec tables expect it: arrays set at run time as lists.
+
+    rclpy hands number arrays of a set-parameters request over as ``array.array``.
+    """
+    return list(value) if isinstance(value, array.array) else value
+
+
 class WmdsNode(Node):
     """Base of the graph's nodes: parameters from a spec table, and a :class:`Health`.
 
@@ -250,15 +259,15 @@ class WmdsNode(Node):
             spec = self.specs.get(param.name)
             if spec is None:
                 continue
-            reason = validate_value(spec, param.value) or self.refuse_parameter_change(
-                spec, param.value)
+            value = _plain(param.value)
+            reason = validate_value(spec, value) or self.refuse_parameter_change(spec, value)
             if reason:
                 self.get_logger().warning(f'parameter change refused: {reason}')
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _post_set_parameters(self, params: list[Parameter]) -> None:
-        changed = {p.name: p.value for p in params if p.name in self.specs}
+        changed = {p.name: _plain(p.value) for p in params if p.name in self.specs}
         if changed:
             self.params.update(changed)
             self.on_parameters_changed(changed)

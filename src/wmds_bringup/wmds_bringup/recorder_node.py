@@ -10,19 +10,27 @@ a weaker QoS appears later, the topic is subscribed again with the weaker QoS;
 both subscriptions overlap for a while and duplicates are dropped by (source
 time stamp, publication sequence number).
 
-Callbacks only queue the payload; a named writer thread (``recorder-writer``)
-writes the file (:class:`wmds_bringup.core.bag.BagWriter`), closes a chunk and
-hands it to the OS (and the disk, ``fsync``) every ``flush_period``, so a crash
-or kill -9 loses at most about that much. SIGINT/SIGTERM close the file with its
-index, summary and rosbag2 metadata. A full queue drops the message and counts
-it (per topic, on /diagnostics, WARN). A file that cannot be written is an ERROR.
+The recorded subscriptions belong to a second, hidden node
+(``_recorder_subscriptions``) that no executor spins: a named thread
+(``recorder-taker``) takes every waiting message from each of them every
+``poll_period`` (rclpy's executor costs about 0.2 ms of CPU per message, the
+taker a few µs; DDS keeps up to ``qos_depth`` samples per topic in between, and
+the log time is the DDS reception time, not the time of the take). The taker
+only queues the payload; a second named thread (``recorder-writer``) writes the
+file (:class:`wmds_bringup.core.bag.BagWriter`), closes a chunk and hands it to
+the OS (and the disk, ``fsync``) every ``flush_period``, so a crash or kill -9
+loses at most about that much. SIGINT/SIGTERM close the file with its index,
+summary and rosbag2 metadata. A full queue drops the message and counts it (per
+topic, on /diagnostics, WARN). A file that cannot be written is an ERROR. The
+heartbeat comes from the taker's loop, and only while the writer's loop is
+alive too.
 
 Parameters
 ----------
 path : str
     The session file; ``''`` → ``out/session-<UTC time>.mcap`` (folders created).
-discovery_period, flush_period : float [s]
-    Graph scan and flush intervals.
+discovery_period, flush_period, poll_period : float [s]
+    Graph scan, flush and take intervals.
 chunk_size : int [B]
     A chunk is closed early when it reaches this size.
 compression : str
@@ -36,8 +44,8 @@ fsync : bool
 mass, cg_height, ... : the vehicle parameters of the profile (``/**``), stored
     in the bag's ``wmds_session`` metadata record for ``wmds report``.
 
-Subscriptions: every topic. Publications: /wmds/heartbeat (from the writer
-thread's loop), /diagnostics (per-topic ``messages:<topic>`` and
+Subscriptions: every topic (on the hidden node). Publications: /wmds/heartbeat
+(from the taker's loop), /diagnostics (per-topic ``messages:<topic>`` and
 ``dropped:<topic>``, ``messages_total``, ``dropped_total``, ``bytes``, ``path``).
 """
 
@@ -57,6 +65,7 @@ import threading
 import time
 from typing import Any
 
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
@@ -85,6 +94,9 @@ RECORDER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('flush_period', 'float',
               'interval between two flushes of the file: at most this much is lost in a '
               'crash [s]', default=1.0, lower=0.05, upper=10.0, unit='s', read_only=True),
+    ParamSpec('poll_period', 'float',
+              'interval at which waiting messages are taken from the subscriptions [s]',
+              default=0.01, lower=0.001, upper=0.5, unit='s', read_only=True),
     ParamSpec('chunk_size', 'int', 'chunk size at which a chunk is closed early [B]',
               default=262144, lower=1024, upper=64 * 1024 * 1024, unit='B', read_only=True),
     ParamSpec('compression', 'str', 'chunk compression', default='zstd',
@@ -133,6 +145,10 @@ def _message_class(type_name: str) -> type:
     return getattr(importlib.import_module(f'{package}.{namespace}'), name)
 
 
+def _never_called(msg: Any) -> None:
+    """Callback of the hidden node's subscriptions (no executor spins that node)."""
+
+
 def _params_files(argv: list[str]) -> list[Path]:
     """The ``--params-file`` arguments of a command line."""
     files = []
@@ -150,6 +166,7 @@ class _Topic:
     name: str
     type_name: str
     request: RequestedQos
+    msg_class: type
     subscription: Subscription | None = None
     received: int = 0
     dropped: int = 0
@@ -171,18 +188,15 @@ class _NewTopic:
 
 
 class _WriterThread(threading.Thread):
-    """Owns the bag: takes queued messages, writes, flushes, beats, closes."""
+    """Owns the bag: takes queued messages, writes, flushes, closes."""
 
     def __init__(self, bag: BagWriter, items: queue.Queue[Any], defs: DefinitionSource,
-                 flush_period: float, beat: Callable[[], None], log: Any,
-                 close_data: Callable[[], dict[str, str]]) -> None:
+                 flush_period: float, close_data: Callable[[], dict[str, str]]) -> None:
         super().__init__(name='recorder-writer', daemon=True)
         self.bag = bag
         self._items = items
         self._defs = defs
         self._flush_period = flush_period
-        self._beat = beat
-        self._log = log
         self._close_data = close_data
         self.channels: dict[int, int] = {}
         self.written: dict[int, int] = {}
@@ -191,6 +205,7 @@ class _WriterThread(threading.Thread):
         self.definition_problems: list[str] = []
         self.flushes = 0
         self.flush_lag = 0.0
+        self.last_loop = time.monotonic()
 
     def _handle(self, item: Any) -> None:
         if isinstance(item, tuple):
@@ -241,7 +256,7 @@ class _WriterThread(threading.Thread):
             except (OSError, ValueError) as exc:  # disk full, file gone
                 self.error = f'writing {self.bag.path} failed: {exc}'
                 next_flush = time.monotonic() + period
-            self._beat()
+            self.last_loop = time.monotonic()
             if stop:
                 break
         try:
@@ -250,6 +265,60 @@ class _WriterThread(threading.Thread):
                                custom_data=self._close_data())
         except (OSError, ValueError) as exc:
             self.error = f'closing {self.bag.path} failed: {exc}'
+
+
+class _TakerThread(threading.Thread):
+    """Takes every waiting message of every recorded subscription, each ``period``.
+
+    ``lock`` is held for a whole round; the executor thread holds it to create or
+    destroy subscriptions, so a subscription is never destroyed while it is read.
+    """
+
+    def __init__(self, topics: Callable[[], tuple[_Topic, ...]], lock: threading.Lock,
+                 receive: Callable[[_Topic, bytes, dict[str, Any]], None], period: float,
+                 beat: Callable[[], None]) -> None:
+        super().__init__(name='recorder-taker', daemon=True)
+        self._topics = topics
+        self._lock = lock
+        self._receive = receive
+        self._period = period
+        self._beat = beat
+        self._stop_event = threading.Event()
+        self.error = ''
+        self.rounds = 0
+
+    def stop(self) -> None:
+        """Ask the loop to end after its round."""
+        self._stop_event.set()
+
+    def take_all(self) -> None:
+        """One round: every waiting message of every subscription."""
+        with self._lock:
+            for topic in self._topics():
+                for sub in [topic.subscription] + [sub for sub, _ in topic.retired]:
+                    if sub is not None and not self.error:
+                        self._drain(topic, sub)
+        self.rounds += 1
+
+    def run(self) -> None:
+        next_round = time.monotonic()
+        while not self._stop_event.is_set():
+            self.take_all()
+            self._beat()
+            next_round = max(next_round + self._period, time.monotonic())
+            self._stop_event.wait(max(next_round - time.monotonic(), 0.0))
+
+    def _drain(self, topic: _Topic, sub: Subscription) -> None:
+        try:
+            with sub.handle:
+                while True:
+                    taken = sub.handle.take_message(topic.msg_class, True)
+                    if taken is None:
+                        return
+                    self._receive(topic, taken[0], taken[1])
+        except Exception as exc:  # noqa: BLE001 - InvalidHandle, context down: stop taking
+            self.error = f'taking from {topic.name} failed: {type(exc).__name__}: {exc}'
+            self._stop_event.set()
 
 
 class Recorder(WmdsNode):
@@ -282,8 +351,16 @@ class Recorder(WmdsNode):
         self._last_dropped = 0
         defs = DefinitionSource(ament_prefixes(os.environ.get('AMENT_PREFIX_PATH', '')))
         self._writer = _WriterThread(self._bag, self._items, defs, p['flush_period'],
-                                     self._beat, self.get_logger(), self._close_data)
+                                     self._close_data)
         self._writer.start()
+        # The recorded subscriptions live on a hidden node that no executor spins.
+        self._sub_node = Node('_recorder_subscriptions', context=self.context,
+                              start_parameter_services=False, enable_rosout=False)
+        self._subs_lock = threading.Lock()
+        self._topic_list: tuple[_Topic, ...] = ()
+        self._taker = _TakerThread(lambda: self._topic_list, self._subs_lock, self._receive,
+                                   p['poll_period'], self._beat)
+        self._taker.start()
         self._discovery_timer = self.create_timer(p['discovery_period'], self._discover)
         self._stats_timer = self.create_timer(0.5, self._report)
         self.health.set_value('path', str(path))
@@ -328,14 +405,15 @@ class Recorder(WmdsNode):
             elif not all(topic.request.compatible_with(o) for o in offers):
                 self._resubscribe(topic, adapt_qos(offers), now)
         for topic in self._topics.values():
-            if topic.retired:
-                keep = []
-                for sub, until in topic.retired:
-                    if now >= until:
-                        self.destroy_subscription(sub)
-                    else:
-                        keep.append((sub, until))
-                topic.retired = keep
+            if topic.retired and any(now >= until for _, until in topic.retired):
+                with self._subs_lock:
+                    keep = []
+                    for sub, until in topic.retired:
+                        if now >= until:
+                            self._sub_node.destroy_subscription(sub)
+                        else:
+                            keep.append((sub, until))
+                    topic.retired = keep
 
     def _subscribe_new(self, name: str, types: list[str], infos: list[TopicEndpointInfo],
                        offers: list[QosOffer]) -> None:
@@ -351,7 +429,7 @@ class Recorder(WmdsNode):
                              f'{self._skipped[name]}')
             return
         request = adapt_qos(offers)
-        topic = _Topic(len(self._topics), name, type_name, request)
+        topic = _Topic(len(self._topics), name, type_name, request, msg_class)
         item = _NewTopic(topic.index, name, type_name, qos_profiles_yaml(offers),
                          str(infos[0].topic_type_hash))
         try:
@@ -360,7 +438,9 @@ class Recorder(WmdsNode):
             self.health.fault('queue', f'writer queue full for 5 s: topic {name} not recorded')
             return
         self._topics[name] = topic
-        topic.subscription = self._create(topic, msg_class)
+        with self._subs_lock:
+            topic.subscription = self._create(topic)
+            self._topic_list = tuple(self._topics.values())
         self.get_logger().debug(f'recording {name} ({type_name}, '
                                 f'{"reliable" if request.reliable else "best effort"}, '
                                 f'{"transient local" if request.transient_local else "volatile"})')
@@ -373,11 +453,13 @@ class Recorder(WmdsNode):
         overlap = _OVERLAP_PERIODS * self.params['discovery_period']
         topic.dedupe_until = now + 2.0 * overlap
         topic.request = request
-        if topic.subscription is not None:
-            topic.retired.append((topic.subscription, now + overlap))
-        topic.subscription = self._create(topic, _message_class(topic.type_name))
+        with self._subs_lock:
+            if topic.subscription is not None:
+                topic.retired.append((topic.subscription, now + overlap))
+            topic.subscription = self._create(topic)
 
-    def _create(self, topic: _Topic, msg_class: type) -> Subscription:
+    def _create(self, topic: _Topic) -> Subscription:
+        """A serialised subscription on the hidden node (call with the lock held)."""
         req = topic.request
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=self.params['qos_depth'],
@@ -385,45 +467,42 @@ class Recorder(WmdsNode):
                          else ReliabilityPolicy.BEST_EFFORT),
             durability=(DurabilityPolicy.TRANSIENT_LOCAL if req.transient_local
                         else DurabilityPolicy.VOLATILE))
-        return self.create_subscription(msg_class, topic.name, self._callback(topic), qos,
-                                        raw=True)
+        return self._sub_node.create_subscription(topic.msg_class, topic.name, _never_called,
+                                                  qos, raw=True)
 
-    def _callback(self, topic: _Topic) -> Callable[[bytes, dict[str, Any]], None]:
-        put = self._items.put_nowait
-        index = topic.index
-
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
-            recv = info.get('received_timestamp') or time.time_ns()
-            src = info.get('source_timestamp') or recv
-            seq = info.get('publication_sequence_number') or 0
-            if topic.dedupe_until:
-                key = (src, seq)
-                if key in topic.seen_set:
-                    return
-                if len(topic.seen) == topic.seen.maxlen:
-                    topic.seen_set.discard(topic.seen[0])
-                topic.seen.append(key)
-                topic.seen_set.add(key)
-                if time.monotonic() > topic.dedupe_until:
-                    topic.dedupe_until = 0.0
-                    topic.seen.clear()
-                    topic.seen_set.clear()
-            try:
-                put((index, recv, src, seq, data))
-            except queue.Full:
-                topic.dropped += 1
+    def _receive(self, topic: _Topic, data: bytes, info: dict[str, Any]) -> None:
+        """Queue one taken message for the writer (taker thread)."""
+        recv = info.get('received_timestamp') or time.time_ns()
+        src = info.get('source_timestamp') or recv
+        seq = info.get('publication_sequence_number') or 0
+        if topic.dedupe_until:
+            key = (src, seq)
+            if key in topic.seen_set:
                 return
-            topic.received += 1
-
-        return on_message
+            if len(topic.seen) == topic.seen.maxlen:
+                topic.seen_set.discard(topic.seen[0])
+            topic.seen.append(key)
+            topic.seen_set.add(key)
+            if time.monotonic() > topic.dedupe_until:
+                topic.dedupe_until = 0.0
+                topic.seen.clear()
+                topic.seen_set.clear()
+        try:
+            self._items.put_nowait((topic.index, recv, src, seq, data))
+        except queue.Full:
+            topic.dropped += 1
+            return
+        topic.received += 1
 
     # --- health -------------------------------------------------------------------------
 
     def _beat(self) -> None:
-        if self._beating:
+        """Heartbeat from the taker's loop, while the writer's loop runs too."""
+        writer_age = time.monotonic() - self._writer.last_loop
+        if self._beating and writer_age < 2.0 * self.params['flush_period'] + 1.0:
             try:
                 self.health.beat()
-            except Exception:  # noqa: BLE001 - ROS is going down under the writer thread
+            except Exception:  # noqa: BLE001 - ROS is going down under the taker thread
                 self._beating = False
 
     def _report(self) -> None:
@@ -450,6 +529,10 @@ class Recorder(WmdsNode):
             self.health.clear('dropped')
         if writer.error:
             self.health.fault('write', writer.error)
+        if self._taker.error:
+            self.health.fault('take', self._taker.error)
+        elif not self._taker.is_alive():
+            self.health.fault('taker', 'the recorder-taker thread has stopped')
         for problem in writer.definition_problems:
             self.health.warn('definition', f'no message definition: {problem}')
         if not writer.is_alive() and not writer.error and not self._bag.closed:
@@ -462,6 +545,15 @@ class Recorder(WmdsNode):
         self._beating = False
         for timer in (self._discovery_timer, self._stats_timer):
             timer.cancel()
+        self._taker.stop()
+        self._taker.join(timeout=10.0)
+        if not self._taker.is_alive() and not self._taker.error:
+            self._taker.take_all()  # what arrived since the last round
+        closing_error = self._taker.error
+        try:
+            self._sub_node.destroy_node()
+        except Exception:  # noqa: BLE001 - ROS may be down already
+            pass
         try:
             self._items.put(_STOP, timeout=10.0)
         except queue.Full:
@@ -475,6 +567,8 @@ class Recorder(WmdsNode):
         count = self._bag.message_count
         dropped = sum(t.dropped for t in self._topics.values()) + self._writer.lost
         status = self._writer.error or 'closed with index and summary'
+        if closing_error:
+            status += f' (last take: {closing_error})'
         print(f'[recorder] {self.path}: {count} messages on {len(self._bag.topics)} topics, '
               f'{dropped} dropped; {status}', flush=True)
 

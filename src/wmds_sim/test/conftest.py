@@ -1,26 +1,13 @@
-"""Fixtures of the plant's tests."""
+"""Test set-up of wmds_sim: the helper modules beside the tests are importable.
 
-from __future__ import annotations
+The workspace runs pytest in importlib mode (test files of different packages may
+share a name), which does not put this folder on sys.path; the helpers have
+package-unique names (sim_helpers, sim_bus_client).
+"""
 
-from collections.abc import Callable
-from typing import Any
+from pathlib import Path
+import sys
 
-import pytest
-from sim_helpers import Armed, profile_config
-from wmds_sim.core.simulation import Simulation
-
-
-@pytest.fixture
-def armed() -> Callable[..., Armed]:
-    """Build a simulation, close its relay and wait until the wheels carry the base."""
-
-    def make(profile: str = 'prototype', **overrides: Any) -> Armed:
-        sim = Simulation(profile_config(profile, **overrides))
-        a = Armed(sim)
-        a.run(0.3)
-        assert sim.relay.closed
-        a.run(sim.config.brake_reset_delay + 0.01)
-        assert not sim.brake.state.on_pads
-        return a
-
-    return make
+_HERE = str(Path(__file__).resolve().parent)
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)

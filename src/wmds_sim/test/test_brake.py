@@ -1,12 +1,31 @@
 """Lifting brake: release delay, stopping distance and time, yaw braking, rest without chatter."""
 
+from collections.abc import Callable
 import math
+from typing import Any
 
 import pytest
-from sim_helpers import Armed, keepalive
+from sim_helpers import Armed, keepalive, profile_config
 from wmds_common.core.vehicle import GRAVITY
 from wmds_sim.core.brake import BrakeState, LiftingBrake, TRANSITIONS
+from wmds_sim.core.simulation import Simulation
 from wmds_sim.core.types import CanFrame
+
+
+@pytest.fixture
+def armed() -> Callable[..., Armed]:
+    """Build a simulation, close its relay and wait until the wheels carry the base."""
+
+    def make(profile: str = 'prototype', **overrides: Any) -> Armed:
+        sim = Simulation(profile_config(profile, **overrides))
+        a = Armed(sim)
+        a.run(0.3)
+        assert sim.relay.closed
+        a.run(sim.config.brake_reset_delay + 0.01)
+        assert not sim.brake.state.on_pads
+        return a
+
+    return make
 
 
 def _stop(a: Armed, v0: float, how: str) -> tuple[float, float, float, float]:
@@ -114,9 +133,6 @@ def test_the_brake_table_one_way_in_and_out_of_every_state() -> None:
 
 
 def test_power_up_on_the_pads_with_the_relay_open() -> None:
-    from sim_helpers import profile_config
-    from wmds_sim.core.simulation import Simulation
-
     sim = Simulation(profile_config('prototype'))
     assert sim.brake.state is BrakeState.PADS_DOWN and not sim.relay.closed
     out = sim.run(0.2, [keepalive(1)])

@@ -143,7 +143,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('max_catch_up', 'float',
               'most simulated time one tick may run; beyond it the plant drops time '
               'and warns [s]',
-              default=0.05, lower=0.002, upper=1.0, unit='s', read_only=True),
+              default=0.25, lower=0.002, upper=5.0, unit='s', read_only=True),
 )
 
 

@@ -1,0 +1,301 @@
+"""Node ``plant``: the simulated base, its inverters and the relay module, in real time.
+
+The pure :class:`wmds_sim.core.simulation.Simulation` does the work; this shell
+keeps it in step with the wall clock and connects it to the CAN bus and to ROS.
+
+Real time: a timer (``step_timer_rate``, 200 Hz) runs, on each tick, every 1 ms
+step due since the start (the step count follows the monotonic clock, so the
+simulated time is the elapsed time, deterministically quantised to 1 ms). A
+tick runs at most ``max_catch_up`` of simulated time; when the plant falls
+further behind it drops the excess time (simulated time then lags the wall
+clock), counts it and warns on /diagnostics.
+
+CAN: the bus from ``can_interface``, ``can_channel``, ``can_bitrate``; a
+``can.Notifier`` thread puts the frames for the inverters and the relay module,
+with their arrival time, into a queue; each step takes the frames that arrived
+before it. The frames the devices send go out at once.
+
+Parameters
+----------
+VEHICLE_SPECS, CAN_SPECS, INVERTER_SPECS, RELAY_SPECS (the profile's ``/**``
+section) and :data:`wmds_sim.core.config.PLANT_SPECS` (README.md). The test hooks
+``inject_error_bits``, ``silent_inverters`` and ``run_input`` may change at run time.
+
+Publications
+------------
+/wmds/odom : nav_msgs/Odometry, odom → base_link, at ``sensor_rate``
+/wmds/imu : sensor_msgs/Imu, base_link, at ``sensor_rate``
+/diagnostics, /wmds/heartbeat : the node's health; the status carries the relay,
+    brake and inverter states as key-value pairs
+
+Services
+--------
+~/press_estop : std_srvs/SetBool, press (true) or release (false) the relay
+    module's emergency-stop input (plant only, for tests)
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import time
+from typing import Any
+
+import can
+from nav_msgs.msg import Odometry
+from rclpy.time import Time
+from sensor_msgs.msg import Imu
+from std_srvs.srv import SetBool
+from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.core.params import ConfigError, ParamSpec
+from wmds_common.core.vehicle import CAN_SPECS, GRAVITY, VEHICLE_SPECS
+from wmds_common.msgs import yaw_quaternion
+from wmds_common.node import run_node, WmdsNode
+from wmds_common.topics import FRAME_BASE, FRAME_ODOM, IMU, ODOM, STREAM_QOS
+from wmds_drive_can.core.inverter_config import INVERTER_ROLES, INVERTER_SPECS
+from wmds_safety.core.relay_config import RELAY_SPECS
+
+from .core.config import PLANT_SPECS, SimConfig
+from .core.sensors import Measurement
+from .core.simulation import Simulation
+from .core.types import CanFrame
+
+NODE_NAME = 'plant'
+SPECS: tuple[ParamSpec, ...] = (VEHICLE_SPECS + CAN_SPECS + INVERTER_SPECS + RELAY_SPECS
+                                + PLANT_SPECS)
+
+#: Ticks between two updates of the key-value pairs on /diagnostics.
+_DIAG_EVERY = 100
+
+
+class _FrameQueue(can.Listener):
+    """Notifier callback: keep the frames for the emulated devices, with their arrival time."""
+
+    def __init__(self, ids: set[int]) -> None:
+        self.ids = ids
+        self.queue: queue.SimpleQueue[tuple[float, CanFrame]] = queue.SimpleQueue()
+        self.malformed = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in self.ids:
+            return
+        try:
+            frame = CanFrame(msg.arbitration_id, b'' if msg.is_remote_frame else bytes(msg.data),
+                             is_remote=msg.is_remote_frame)
+        except ValueError:
+            self.malformed += 1
+            return
+        self.queue.put((time.monotonic(), frame))
+
+
+class PlantNode(WmdsNode):
+    """The simulated plant (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME, SPECS)
+        self.cfg = SimConfig.from_params(self.params, 'the parameter file (--params-file)')
+        self.sim = Simulation(self.cfg)
+        self._apply_hooks(self.params)
+        self.dt = self.sim.dt
+        self._max_steps = max(1, int(round(self.params['max_catch_up'] / self.dt)))
+        ids = {inv.rx_id for inv in self.cfg.inverters} | {self.cfg.relay_keepalive_id}
+        self._rx = _FrameQueue(ids)
+        try:
+            self.bus = open_bus(self.params)
+        except can.CanInitializationError as exc:
+            raise ConfigError([f'CAN bus {describe_bus(self.params)} refused: {exc}']) from exc
+        self.notifier = can.Notifier(self.bus, [self._rx], timeout=0.1)
+        self._pending: list[tuple[float, CanFrame]] = []
+        self._odom_pub = self.create_publisher(Odometry, ODOM, STREAM_QOS)
+        self._imu_pub = self.create_publisher(Imu, IMU, STREAM_QOS)
+        self.create_service(SetBool, '~/press_estop', self._on_press_estop)
+        self._odom = Odometry()
+        self._odom.header.frame_id = FRAME_ODOM
+        self._odom.child_frame_id = FRAME_BASE
+        self._imu = Imu()
+        self._imu.header.frame_id = FRAME_BASE
+        self._set_covariances()
+        self._dropped_steps = 0
+        self._sent = 0
+        self._send_errors = 0
+        self._ticks = 0
+        self._t0_ros = 0
+        self._t0 = -1.0  # the simulated time starts with the first tick
+        self._timer = self.create_timer(1.0 / self.params['step_timer_rate'], self._tick)
+        plant = self.cfg.plant
+        self.get_logger().info(
+            f'plant on {describe_bus(self.params)}: tire {plant.tire.name}, '
+            f'm = {plant.vehicle.mass:g} kg, step {self.dt * 1e3:g} ms, '
+            f'sensors {1.0 / (self.cfg.sensor_period_steps * self.dt):g} Hz, '
+            f'steer mode {self.cfg.inverters[3].mode.value}, '
+            f'brake {self.sim.brake.state.value} (release delay {self.cfg.release_delay:g} s, '
+            f'μ_pad {plant.pad_friction:g})')
+
+    # ------------------------------------------------------------------ hooks
+    def _apply_hooks(self, values: dict[str, Any]) -> None:
+        if 'inject_error_bits' in values:
+            for i, bits in enumerate(values['inject_error_bits'][:len(INVERTER_ROLES)]):
+                self.sim.set_fault(i, int(bits))
+        if 'silent_inverters' in values:
+            for i, silent in enumerate(values['silent_inverters'][:len(INVERTER_ROLES)]):
+                self.sim.set_silent(i, bool(silent))
+        if 'run_input' in values:
+            self.sim.set_run_input(bool(values['run_input']))
+
+    def refuse_parameter_change(self, spec: ParamSpec, value: Any) -> str:
+        """Per-inverter hooks need one entry per inverter."""
+        if spec.name in ('inject_error_bits', 'silent_inverters') and \
+                len(value) != len(INVERTER_ROLES):
+            return (f'{spec.name} has {len(value)} elements, must have exactly '
+                    f'{len(INVERTER_ROLES)} ({", ".join(INVERTER_ROLES)})')
+        return ''
+
+    def on_parameters_changed(self, changed: dict[str, Any]) -> None:
+        """Apply the test hooks at once."""
+        self._apply_hooks(changed)
+        self.get_logger().info(f'test hook changed: {changed}')
+
+    def _on_press_estop(self, request: SetBool.Request, response: SetBool.Response
+                        ) -> SetBool.Response:
+        self.sim.press_estop(request.data)
+        response.success = True
+        response.message = (f'emergency-stop input {"pressed" if request.data else "released"}'
+                            f' at t = {self.sim.t:.3f} s')
+        self.get_logger().info(response.message)
+        return response
+
+    # ------------------------------------------------------------------ loop
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._t0 < 0.0:
+            self._t0 = now
+            self._t0_ros = self.get_clock().now().nanoseconds
+        sim = self.sim
+        target = int((now - self._t0) / self.dt) - self._dropped_steps
+        n = target - sim.steps
+        if n > self._max_steps:
+            lost = n - self._max_steps
+            self._dropped_steps += lost
+            n = self._max_steps
+            self.health.warn('behind', f'plant behind real time: more than max_catch_up = '
+                             f'{self._max_steps} ms of steps due in one tick, the excess is '
+                             f'dropped (see dropped_ms)')
+            self.health.set_value('dropped_ms', self._dropped_steps)
+        else:
+            self.health.clear('behind')
+        while True:
+            try:
+                self._pending.append(self._rx.queue.get_nowait())
+            except queue.Empty:
+                break
+        offset = self._t0 + self._dropped_steps * self.dt
+        for _ in range(max(0, n)):
+            t_sim = sim.t
+            frames: list[CanFrame] = []
+            if self._pending:
+                k = 0
+                while k < len(self._pending) and self._pending[k][0] - offset <= t_sim + 1e-9:
+                    k += 1
+                if k:
+                    frames = [f for _, f in self._pending[:k]]
+                    del self._pending[:k]
+            out = sim.step(frames)
+            if out:
+                self._send(out)
+            if sim.sensor_due:
+                self._publish(sim.measurement())
+        self.health.beat()
+        self._ticks += 1
+        if self._ticks % _DIAG_EVERY == 0:
+            self._report()
+
+    def _send(self, frames: list[CanFrame]) -> None:
+        for f in frames:
+            msg = can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                              is_extended_id=False)
+            try:
+                self.bus.send(msg)
+                self._sent += 1
+            except can.CanError as exc:
+                self._send_errors += 1
+                self.health.fault('bus_send', f'CAN send on {describe_bus(self.params)} '
+                                  f'failed: {exc} ({self._send_errors} frames lost)')
+
+    def _stamp(self, t: float) -> Any:
+        return Time(nanoseconds=self._t0_ros + int(round(t * 1e9))).to_msg()
+
+    def _publish(self, m: Measurement) -> None:
+        stamp = self._stamp(m.t + self._dropped_steps * self.dt)
+        q = yaw_quaternion(m.yaw)
+        o = self._odom
+        o.header.stamp = stamp
+        o.pose.pose.position.x = m.x
+        o.pose.pose.position.y = m.y
+        o.pose.pose.orientation = q
+        o.twist.twist.linear.x = m.vx
+        o.twist.twist.linear.y = m.vy
+        o.twist.twist.angular.z = m.yaw_rate
+        self._odom_pub.publish(o)
+        imu = self._imu
+        imu.header.stamp = stamp
+        imu.orientation = q
+        imu.angular_velocity.z = m.yaw_rate
+        imu.linear_acceleration.x = m.ax
+        imu.linear_acceleration.y = m.ay
+        imu.linear_acceleration.z = GRAVITY  # specific force of a level base at rest
+        self._imu_pub.publish(imu)
+
+    def _set_covariances(self) -> None:
+        s = self.cfg.sensor
+        pos, yaw, vel = s.position_noise_std ** 2, s.yaw_noise_std ** 2, s.velocity_noise_std ** 2
+        self._odom.pose.covariance[0] = self._odom.pose.covariance[7] = pos
+        self._odom.pose.covariance[35] = yaw
+        self._odom.twist.covariance[0] = self._odom.twist.covariance[7] = vel
+        self._odom.twist.covariance[35] = s.gyro_noise_std ** 2
+        self._imu.orientation_covariance[8] = yaw
+        self._imu.angular_velocity_covariance[8] = s.gyro_noise_std ** 2
+        acc = s.accel_noise_std ** 2
+        self._imu.linear_acceleration_covariance[0] = acc
+        self._imu.linear_acceleration_covariance[4] = acc
+
+    def _report(self) -> None:
+        sim = self.sim
+        h = self.health
+        h.set_value('sim_time_s', f'{sim.t:.3f}')
+        h.set_value('dropped_ms', self._dropped_steps)
+        h.set_value('relay_closed', sim.relay.closed)
+        h.set_value('estop_pressed', sim.relay.estop_pressed)
+        h.set_value('relay_open_reason', '' if sim.relay.closed else sim.relay.open_reason)
+        h.set_value('brake_state', sim.brake.state.value)
+        h.set_value('base_at_rest_on_pads', sim.dyn.resting)
+        h.set_value('speed_mps', f'{sim.dyn.speed():.3f}')
+        for role, inv in zip(INVERTER_ROLES, sim.inverters, strict=True):
+            h.set_value(f'{role}_enabled', inv.enabled)
+            h.set_value(f'{role}_errors', f'0x{inv.error_word:08X}')
+            c = inv.counters
+            h.set_value(f'{role}_rejected', c.rejected_dlc + c.unknown_reads
+                        + c.unsupported_writes + c.refused_cyclic)
+        h.set_value('frames_sent', self._sent)
+        h.set_value('frames_ignored', sim.ignored_frames + self._rx.malformed)
+        h.set_value('wheel_lift_steps', sim.dyn.wheel_lift_steps)
+        h.set_value('energy_electrical_j', f'{sim.dyn.energy.electrical:.1f}')
+        if sim.dyn.wheel_lift_steps:
+            h.warn('wheel_lift', f'a wheel load came out negative in {sim.dyn.wheel_lift_steps} '
+                   f'steps: the base would tip (load set to 0)')
+
+    # ------------------------------------------------------------------ exit
+    def close(self) -> None:
+        """Stop the reader thread and close the bus."""
+        try:
+            self.notifier.stop(timeout=1.0)
+        finally:
+            self.bus.shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the plant node."""
+    sys.exit(run_node(PlantNode, args, name=NODE_NAME))
+
+
+if __name__ == '__main__':
+    main()

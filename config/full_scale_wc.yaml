@@ -40,6 +40,7 @@ recorder:
   ros__parameters:
     path: ''                  # '' = out/session-<UTC time>.mcap; `wmds run --record` sets it
     discovery_period: 0.5     # graph scan for new topics [s]
+    poll_period: 0.01         # waiting messages taken from the subscriptions [s]
     flush_period: 1.0         # a crash loses at most about this much [s]
     chunk_size: 262144        # chunk closed early at this size [B]
     compression: zstd         # zstd, lz4 or none

@@ -223,7 +223,13 @@ def test_relay_status_missing_estop_and_mismatch() -> None:
     assert r.evaluate(1.2, SafetyState.ARMED, 1.0) == []
     r.on_status(False, False, 1.35)
     [mismatch] = r.evaluate(1.35, SafetyState.ARMED, 1.0)
-    assert mismatch.cause is TripCause.RELAY_MISMATCH and 'open while ARMED' in mismatch.detail
+    assert mismatch.cause is TripCause.RELAY_MISMATCH and 'not closed within' in mismatch.detail
+    # armed at 3.0 and closed: an opening is a mismatch at once, grace or not
+    r.on_status(True, False, 3.1)
+    assert r.evaluate(3.1, SafetyState.ARMED, 3.0) == []
+    r.on_status(False, False, 3.12)
+    [opened] = r.evaluate(3.12, SafetyState.ARMED, 3.0)
+    assert 'it was closed' in opened.detail
     r.on_status(True, True, 1.4)
     found = r.evaluate(1.4, SafetyState.ARMED, 1.0)
     assert found[0].cause is TripCause.EMERGENCY_STOP

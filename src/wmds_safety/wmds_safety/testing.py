@@ -11,14 +11,23 @@ without it.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+import math
 import threading
 import time
+from typing import Any
 
 import can
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Header
+from wmds_common.canbus import open_bus
+from wmds_common.msgs import seconds_stamp, yaw_quaternion
+from wmds_common.topics import DIAGNOSTICS, DRIVE_STATUS, HEARTBEAT, ODOM
 
 from wmds_safety.core import relay_protocol as rp
 
-__all__ = ['RelayModuleBus', 'RelayEvent']
+__all__ = ['RelayModuleBus', 'RelayEvent', 'GraphFeeder', 'TOLERANT', 'state_values']
 
 
 class RelayEvent:
@@ -71,7 +80,8 @@ class RelayModuleBus:
         self.keepalive_id = keepalive_id
         self.status_id = status_id
         self.status_period = status_period
-        self.bus = can.Bus(interface=interface, channel=channel)
+        self.bus = open_bus({'can_interface': interface, 'can_channel': channel,
+                             'can_bitrate': 500000})
         self.events: list[RelayEvent] = []
         self.commands: list[tuple[float, bytes]] = []
         self.keepalives = 0
@@ -163,3 +173,128 @@ class RelayModuleBus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: Overrides that keep a watchdog under test from tripping on the jitter of a shared,
+#: loaded machine (a Python feeder thread, the watchdog's own timer), for the tests
+#: that check something else than timing. The module's time-out is raised with them.
+TOLERANT = {
+    'heartbeat_timeout': 0.5,
+    'odom_timeout': 0.5,
+    'loop_overrun': 0.4,
+    'relay_timeout_ms': 500.0,
+    'relay_status_timeout': 0.5,
+    'relay_feedback_grace': 0.8,
+    'drive_status_timeout': 0.8,
+}
+
+
+class GraphFeeder:
+    """The watchdog's inputs, published by a test-side probe in a named thread.
+
+    Publishes at ``rate``: one heartbeat per name in ``beating`` (stamp = now),
+    /wmds/odom from ``position`` and ``velocity`` (the position integrates the
+    velocity), and /drive/status with ``inverters`` (name → (level, message)).
+    Tests change these attributes while it runs.
+
+    Parameters
+    ----------
+    probe : wmds_common.testing.Probe
+        The probe node publishing.
+    nodes : iterable of str
+        Heartbeat names to start with.
+    rate : float > 0
+        [Hz].
+    """
+
+    def __init__(self, probe: Any, nodes: Iterable[str] = (), rate: float = 100.0) -> None:
+        self.probe = probe
+        self.beating: set[str] = set(nodes)
+        self.stale_stamp: set[str] = set()
+        self.position = [0.0, 0.0]
+        self.yaw = 0.0
+        self.velocity = [0.0, 0.0]
+        self.yaw_rate = 0.0
+        self.odom_on = True
+        self.odom_nan = False
+        self.inverters: dict[str, tuple[int, str]] = {}
+        self.period = 1.0 / rate
+        self._hb_pub = probe.publisher(HEARTBEAT, Header)
+        self._odom_pub = probe.publisher(ODOM, Odometry)
+        self._drive_pub = probe.publisher(DRIVE_STATUS, DiagnosticArray)
+        self._diag_pub = probe.publisher(DIAGNOSTICS, DiagnosticArray)
+        self.odom_log: list[tuple[float, float, float]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='graph-feeder', daemon=True)
+        self._thread.start()
+
+    def diagnostics(self, name: str, level: int, message: str) -> None:
+        """Publish one /diagnostics status."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.probe.node.get_clock().now().to_msg()
+        msg.status = [DiagnosticStatus(level=bytes([level]), name=name, message=message)]
+        self._diag_pub.publish(msg)
+
+    def _run(self) -> None:
+        last = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            dt, last = now - last, now
+            clock = self.probe.node.get_clock().now()
+            stamp = clock.to_msg()
+            old = seconds_stamp(clock.nanoseconds * 1e-9 - 1.0)
+            with self._lock:
+                c, s = math.cos(self.yaw), math.sin(self.yaw)
+                vx, vy = self.velocity
+                self.position[0] += (c * vx - s * vy) * dt
+                self.position[1] += (s * vx + c * vy) * dt
+                self.yaw += self.yaw_rate * dt
+                for name in sorted(self.beating):
+                    self._hb_pub.publish(Header(frame_id=name,
+                                                stamp=old if name in self.stale_stamp
+                                                else stamp))
+                if self.odom_on:
+                    msg = Odometry()
+                    msg.header.stamp = stamp
+                    msg.header.frame_id = 'odom'
+                    msg.child_frame_id = 'base_link'
+                    msg.pose.pose.position.x = math.nan if self.odom_nan else self.position[0]
+                    msg.pose.pose.position.y = self.position[1]
+                    msg.pose.pose.orientation = yaw_quaternion(self.yaw)
+                    msg.twist.twist.linear.x = vx
+                    msg.twist.twist.linear.y = vy
+                    msg.twist.twist.angular.z = self.yaw_rate
+                    self._odom_pub.publish(msg)
+                    self.odom_log.append((now, self.position[0], self.position[1]))
+                    del self.odom_log[:-2000]
+                if self.inverters:
+                    arr = DiagnosticArray()
+                    arr.header.stamp = stamp
+                    arr.status = [DiagnosticStatus(level=bytes([lv]), name=name, message=text)
+                                  for name, (lv, text) in self.inverters.items()]
+                    self._drive_pub.publish(arr)
+            self._stop.wait(max(0.0, self.period - (time.monotonic() - now)))
+
+    def update(self, **changes: Any) -> None:
+        """Change attributes under the lock (``velocity=[2.0, 0.0]``)."""
+        with self._lock:
+            for key, value in changes.items():
+                if not hasattr(self, key):
+                    raise AttributeError(key)
+                setattr(self, key, value)
+
+    def close(self) -> None:
+        """Stop publishing."""
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+def state_values(msg: Any) -> dict[str, str]:
+    """The key-value pairs of a /safety/state message (its first status)."""
+    if not msg.status:
+        return {}
+    status = msg.status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    values['_message'] = status.message
+    return values

@@ -120,6 +120,7 @@ class WatchdogNode(WmdsNode):
         self._next_graph = now
         self._trip_wall_time = ''
         self._recorded: set[tuple[TripCause, str]] = set()
+        self._closing = False
         self._state_pub = self.create_publisher(DiagnosticArray, topics.SAFETY_STATE, 10)
         self._relay_pub = self.create_publisher(Bool, topics.RELAY_CLOSED, LATCHED_QOS)
         self._stop_pub = self.create_publisher(Bool, topics.SAFETY_STOP, LATCHED_QOS)
@@ -264,7 +265,7 @@ class WatchdogNode(WmdsNode):
             self.machine.send(SafetyEvent.FAULT, trip=later, t=t)
 
     def _on_transition(self, record: TransitionRecord) -> None:
-        if not record.changed:
+        if not record.changed or self._closing:
             return
         t = time.monotonic()
         self.state_since = t
@@ -402,6 +403,7 @@ class WatchdogNode(WmdsNode):
 
     def close(self) -> None:
         """Open the relay and stop the keep-alive (SIGINT/SIGTERM, crash)."""
+        self._closing = True  # ROS may be down: no publication from the listener
         try:
             if self.machine.state is not SafetyState.TRIPPED:
                 self.machine.send(SafetyEvent.TRIP, trip=Trip(
@@ -410,7 +412,7 @@ class WatchdogNode(WmdsNode):
             self.get_logger().error(f'trip at shutdown failed: {exc}')
         finally:
             self.driver.shutdown()
-            self.get_logger().info('relay opened, keep-alive stopped')
+            print('[watchdog] relay opened, keep-alive stopped', flush=True)
 
 
 def main(args: list[str] | None = None) -> None:

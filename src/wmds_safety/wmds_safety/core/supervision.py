@@ -90,15 +90,15 @@ class HeartbeatMonitor:
             self._pending.append(Trip(TripCause.INVALID_INPUT,
                                       f'heartbeat stamp {stamp} s is not finite', node, t))
             return
+        if delay > self.timeout:
+            self._pending.append(Trip(
+                TripCause.HEARTBEAT_LOST, f'stale heartbeat stamp: {delay:.3f} s old at '
+                f'receipt > heartbeat_timeout {self.timeout:g} s', node, t))
         previous_stamp = self._last_stamp.get(node)
         if previous_stamp is not None and stamp < previous_stamp:
             self._pending.append(Trip(
                 TripCause.HEARTBEAT_LOST, f'heartbeat stamp went back by '
                 f'{previous_stamp - stamp:.3f} s: stamps must increase', node, t))
-        if delay > self.timeout:
-            self._pending.append(Trip(
-                TripCause.HEARTBEAT_LOST, f'stale heartbeat stamp: {delay:.3f} s old at '
-                f'receipt > heartbeat_timeout {self.timeout:g} s', node, t))
         previous = self._last.get(node)
         if previous is not None and t - previous > self.timeout and node in self._late_count:
             self._late_count[node] += 1
@@ -426,6 +426,8 @@ class RelayMonitor:
         self.estop_pressed: bool | None = None
         self._t_status = -math.inf
         self._pending: list[Trip] = []
+        self._epoch = math.nan
+        self._closed_in_epoch = False
 
     def on_status(self, relay_closed: bool, estop_pressed: bool, t: float) -> None:
         """Record a status frame received at ``t`` [s]."""
@@ -459,14 +461,23 @@ class RelayMonitor:
                 found.append(Trip(TripCause.EMERGENCY_STOP,
                                   'the hard-wired emergency-stop input is pressed',
                                   'relay module', t))
+            if since != self._epoch:
+                self._epoch = since
+                self._closed_in_epoch = False
             settled = t - since > self.feedback_grace
-            if self.has_feedback and settled and self.relay_closed is not None:
-                if state is SafetyState.ARMED and not self.relay_closed:
+            if self.has_feedback and self.relay_closed is not None:
+                if state is SafetyState.ARMED and self.relay_closed:
+                    self._closed_in_epoch = True
+                elif state is SafetyState.ARMED and self._closed_in_epoch:
                     found.append(Trip(TripCause.RELAY_MISMATCH,
-                                      f'the module reports the relay open while ARMED '
-                                      f'(for more than relay_feedback_grace '
+                                      'the module reports the relay open while ARMED (it was '
+                                      'closed)', 'relay module', t))
+                elif state is SafetyState.ARMED and settled:
+                    found.append(Trip(TripCause.RELAY_MISMATCH,
+                                      f'the module reports the relay open while ARMED (not '
+                                      f'closed within relay_feedback_grace '
                                       f'{self.feedback_grace:g} s)', 'relay module', t))
-                elif state is not SafetyState.ARMED and self.relay_closed:
+                elif state is not SafetyState.ARMED and settled and self.relay_closed:
                     found.append(Trip(TripCause.RELAY_MISMATCH,
                                       f'the module reports the relay closed while '
                                       f'{state.value}', 'relay module', t))

@@ -303,6 +303,11 @@ def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while a callback was still publishing
+        # (RCLError 'publisher's context is invalid'): that is a clean stop, not a crash
     finally:
         if node is not None:
             node.shutdown()

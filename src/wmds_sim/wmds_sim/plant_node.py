@@ -69,12 +69,19 @@ _DIAG_EVERY = 100
 
 
 class _FrameQueue(can.Listener):
-    """Notifier callback: keep the frames for the emulated devices, with their arrival time."""
+    """Notifier callback: keep the frames for the emulated devices, with their arrival time.
+
+    The arrival time is the kernel's receive stamp of the frame (python-can's
+    ``timestamp``, wall clock) moved onto the monotonic clock, so that a late reader
+    thread does not make the frames look late to the emulated CAN time-outs; when a
+    stamp is missing or implausible (more than 1 s off), the time of reading.
+    """
 
     def __init__(self, ids: set[int]) -> None:
         self.ids = ids
         self.queue: queue.SimpleQueue[tuple[float, CanFrame]] = queue.SimpleQueue()
         self.malformed = 0
+        self._wall_to_mono = time.monotonic() - time.time()
 
     def on_message_received(self, msg: can.Message) -> None:
         if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in self.ids:
@@ -85,7 +92,9 @@ class _FrameQueue(can.Listener):
         except ValueError:
             self.malformed += 1
             return
-        self.queue.put((time.monotonic(), frame))
+        now = time.monotonic()
+        stamp = msg.timestamp + self._wall_to_mono
+        self.queue.put((stamp if abs(stamp - now) < 1.0 else now, frame))
 
 
 class PlantNode(WmdsNode):

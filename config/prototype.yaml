@@ -151,3 +151,31 @@ plant:
     accel_noise_std: 0.0          # [m/s²]
     gyro_noise_std: 0.0           # [rad/s]
     step_timer_rate: 200.0        # timer running the 1 ms steps [Hz]
+
+can_bridge:
+  ros__parameters:
+    # BAMOCAR-D3 bridge (src/wmds_drive_can/README.md); ids, scalings in '/**'
+    min_rate: 200.0                # setpoints repeated at least this often [Hz]
+    cmd_timeout: 0.05              # wheel_cmd older (from its stamp): zero torque, ERROR [s]
+    reply_timeout: 0.05            # inverter silent longer: ERROR [s]
+    startup_grace: 1.0             # first reply may take this long (WARN meanwhile) [s]
+    steer_mode: position           # position (0x6E, drive's loop) or torque (bridge's loop)
+    steer_kp: 15000.0              # torque mode: [N m/rad]
+    steer_kd: 300.0                # torque mode: [N m s/rad]
+    config_write_interval: 0.01    # pause between configuration writes [s]
+    enable_reply_timeout: 0.2      # wait for the 0xE2 / 0xE8 reads [s]
+    enable_confirm_timeout: 0.3    # wait for status bit 0 after the enable [s]
+    enable_retry_interval: 2.0     # after a failed enable sequence [s]
+    # cyclic feedback (at most 8): speed, position, torque, current, status, errors,
+    # bus voltage, motor temperature
+    feedback_registers: [48, 109, 160, 32, 64, 143, 235, 73]
+    feedback_periods_ms: [20, 20, 20, 100, 20, 20, 100, 200]
+    poll_registers: [74, 75]       # IGBT, air temperature: read once every poll_period
+    poll_period: 0.5               # [s]
+    inverter_signs: [1, 1, 1, 1, 1, 1]
+    steer_angle_offsets: [0.0, 0.0, 0.0]   # steer angle at count 0 [rad]
+    status_rate: 20.0              # /drive/status [Hz]
+    joint_state_rate: 100.0        # /drive/joint_states [Hz]
+    latency_window: 2000           # commands in the latency percentiles [-]
+    bus_retry_min: 0.01            # back-off after a send failure [s]
+    bus_retry_max: 1.0             # [s]

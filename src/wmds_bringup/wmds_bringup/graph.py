@@ -183,7 +183,8 @@ class GraphMonitor:
         self.drive_status: DiagnosticArray | None = None
         self.drive_status_time = 0.0
         node = self.node
-        node.create_subscription(Header, topics.HEARTBEAT, self._on_heartbeat, topics.STREAM_QOS)
+        self._heartbeat_sub = node.create_subscription(Header, topics.HEARTBEAT,
+                                                       self._on_heartbeat, topics.STREAM_QOS)
         node.create_subscription(DiagnosticArray, topics.SAFETY_STATE, self._on_safety, 10)
         node.create_subscription(Bool, topics.VEHICLE_DONE, self._on_done, topics.LATCHED_QOS)
         node.create_subscription(Bool, topics.RELAY_CLOSED, self._on_relay, topics.LATCHED_QOS)
@@ -232,6 +233,12 @@ class GraphMonitor:
         with self._lock:
             self.drive_status = msg
             self.drive_status_time = time.monotonic()
+
+    def stop_heartbeats(self) -> None:
+        """Stop receiving /wmds/heartbeat (once the graph is up the watchdog supervises it)."""
+        if self._heartbeat_sub is not None:
+            self.node.destroy_subscription(self._heartbeat_sub)
+            self._heartbeat_sub = None
 
     def heartbeat_age(self, name: str) -> float:
         """Seconds since the last heartbeat of ``name`` (inf if none yet)."""
@@ -430,6 +437,8 @@ class GraphRunner:
         dead = [n for n, p in self.processes.items() if n not in self._stopping and not p.alive()]
         for name in dead:
             proc = self.processes[name]
+            if proc._reader is not None:  # noqa: SLF001 - the last lines of a dead process
+                proc._reader.join(2.0)  # noqa: SLF001
             self.result.crashed.append(name)
             tail = '\n'.join(proc.lines[-15:])
             self.say(f'node {name} exited with code {proc.returncode} during the session; '
@@ -478,9 +487,10 @@ class GraphRunner:
         self._wait(lambda: not missing(), self.startup_timeout, 'the heartbeats',
                    lambda: f'waiting for the heartbeats of {", ".join(missing())}')
         self.say(f'every node is up ({len(self.processes)} heartbeats)')
+        monitor.stop_heartbeats()  # ~1400 messages/s: from here on the watchdog's job
         if 'watchdog' in self.processes:
             self._wait(lambda: (monitor.state() is not None and monitor.state().ready),
-                       30.0, 'the watchdog to be ready to arm',
+                       60.0, 'the watchdog to be ready to arm',
                        lambda: f'watchdog: {monitor.state().message if monitor.state() else "-"}')
 
     def arm(self, timeout: float = 30.0) -> None:

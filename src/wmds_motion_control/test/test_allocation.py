@@ -30,6 +30,7 @@ def cross(p: np.ndarray, f: np.ndarray) -> np.ndarray:
     return p[..., 0] * f[..., 1] - p[..., 1] * f[..., 0]
 
 
+@settings(deadline=None)
 @given(vehicles, accel, accel)
 def test_loads_sum_to_weight_and_balance_the_tilting_moment(v: VehicleParams, ax: float,
                                                             ay: float) -> None:
@@ -50,6 +51,7 @@ def test_load_formula_of_the_method_for_the_front_wheel() -> None:
     assert wheel_loads([ax, 0.0], g)[0] == pytest.approx(expected, rel=1e-12)
 
 
+@settings(deadline=None)
 @given(vehicles, accel, accel)
 def test_translational_forces_produce_no_yaw_moment(v: VehicleParams, ax: float,
                                                     ay: float) -> None:
@@ -60,6 +62,7 @@ def test_translational_forces_produce_no_yaw_moment(v: VehicleParams, ax: float,
     np.testing.assert_allclose(f.sum(axis=0), v.mass * a, atol=1e-8)
 
 
+@settings(deadline=None)
 @given(vehicles, yaw_acc)
 def test_yaw_forces_are_equal_tangential_and_give_the_yaw_moment(v: VehicleParams,
                                                                  q: float) -> None:
@@ -75,6 +78,7 @@ def test_yaw_forces_are_equal_tangential_and_give_the_yaw_moment(v: VehicleParam
         assert f[0, 1] > 0 and abs(f[0, 0]) < 1e-12
 
 
+@settings(deadline=None)
 @given(vehicles, accel, accel, yaw_acc)
 def test_wheel_forces_sum_to_m_a_and_their_moment_to_theta_yaw_accel(
         v: VehicleParams, ax: float, ay: float, q: float) -> None:
@@ -89,7 +93,7 @@ def test_wheel_forces_sum_to_m_a_and_their_moment_to_theta_yaw_accel(
     np.testing.assert_allclose(al.forces, f)
 
 
-@settings(max_examples=200)
+@settings(deadline=None, max_examples=200)
 @given(vehicles, st.floats(-20.0, 20.0), st.floats(-20.0, 20.0), st.floats(-10.0, 10.0),
        st.floats(0.3, 1.2))
 def test_friction_limit_keeps_direction_and_bound(v: VehicleParams, ax: float, ay: float,

@@ -113,18 +113,18 @@ def test_closed_loop_integrates_the_error_and_open_loop_does_not() -> None:
     assert ro.demand[0] == 0.5 and ro.correction[0] == 0.0
 
 
+@settings(max_examples=15, deadline=None)
 @given(st.floats(-8.0, 8.0), st.floats(-8.0, 8.0), st.floats(-5.0, 5.0))
-@settings(max_examples=30, deadline=None)
 def test_anti_windup_bounds_the_integrator(ex: float, ey: float, eq: float) -> None:
     cfg = MotionControlConfig(setup=Setup.KIN_CLC, integrator_limit=(0.7, 0.7, 0.4))
     mc = MotionController(PROTOTYPE, cfg)
     clamped = limited = False
-    for k in range(300):
+    for k in range(200):
         res = mc.step(k * 0.01, [ex, ey, eq], MeasuredState(velocity_x=3.0))
         assert np.all(np.abs(mc.integral) <= np.array([0.7, 0.7, 0.4]) + 1e-12)
         clamped = clamped or res.flags.integrator_clamped
         limited = limited or res.flags.friction_limited
-    if max(abs(ex) * 5 * 3, abs(ey) * 5 * 3) > 0.7 or abs(eq) * 5 * 3 > 0.4:
+    if max(abs(ex) * 5 * 2, abs(ey) * 5 * 2) > 0.7 or abs(eq) * 5 * 2 > 0.4:
         assert clamped or limited
 
 

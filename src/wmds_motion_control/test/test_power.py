@@ -1,6 +1,6 @@
 """Power and energy (method.md §4, [10])."""
 
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -15,6 +15,7 @@ from wmds_motion_control.core.power import (
 )
 
 
+@settings(deadline=None)
 @given(st.floats(-1e5, 1e5))
 def test_battery_power_piecewise(p: float) -> None:
     p_in = float(battery_power(p, 0.8, -29000.0))

@@ -73,10 +73,15 @@ MOTION_CONTROL_SPECS: tuple[ParamSpec, ...] = (
               unit='s'),
     ParamSpec('standstill_speed', 'float',
               'hub speed below which a wheel is oriented along its force demand instead of '
-              'its velocity [m/s]', default=0.05, lower=1e-4, upper=2.0, unit='m/s'),
+              'its velocity [m/s]', default=0.1, lower=1e-4, upper=2.0, unit='m/s'),
+    ParamSpec('standstill_blend', 'float',
+              'speed band above standstill_speed in which the steer target blends from the '
+              'force direction to the direction of travel [m/s]', default=0.1, lower=0.0,
+              upper=2.0, unit='m/s'),
     ParamSpec('standstill_force', 'float',
-              'wheel force below which a standing wheel keeps its steer angle [N]',
-              default=5.0, lower=0.0, upper=1000.0, unit='N'),
+              'wheel force from which a standing wheel fully follows its force direction; a '
+              'weaker force turns it proportionally less, none keeps its angle [N]',
+              default=50.0, lower=0.0, upper=5000.0, unit='N'),
     ParamSpec('steer_rate_max', 'float', 'steer-rate limit of the commanded steer angles [rad/s]',
               default=20.0, lower=0.1, upper=200.0, unit='rad/s'),
     ParamSpec('min_wheel_load_fraction', 'float',
@@ -116,6 +121,8 @@ class MotionControlConfig:
         [s].
     standstill_speed : float > 0
         [m/s].
+    standstill_blend : float >= 0
+        [m/s].
     standstill_force : float >= 0
         [N].
     steer_rate_max : float > 0
@@ -137,8 +144,9 @@ class MotionControlConfig:
     integrator_limit: tuple[float, float, float] = (2.0, 2.0, 2.0)
     yaw_accel_filter_time_constant: float = 0.02
     desired_state_time_constant: float = 2.0
-    standstill_speed: float = 0.05
-    standstill_force: float = 5.0
+    standstill_speed: float = 0.1
+    standstill_blend: float = 0.1
+    standstill_force: float = 50.0
     steer_rate_max: float = 20.0
     min_wheel_load_fraction: float = 0.05
     state_timeout: float = 0.05
@@ -177,6 +185,7 @@ class MotionControlConfig:
             yaw_accel_filter_time_constant=v['yaw_accel_filter_time_constant'],
             desired_state_time_constant=v['desired_state_time_constant'],
             standstill_speed=v['standstill_speed'],
+            standstill_blend=v['standstill_blend'],
             standstill_force=v['standstill_force'],
             steer_rate_max=v['steer_rate_max'],
             min_wheel_load_fraction=v['min_wheel_load_fraction'],

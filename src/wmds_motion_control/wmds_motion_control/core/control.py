@@ -47,12 +47,10 @@ from .config import MotionControlConfig, Setup
 from .steering import (
     hub_accelerations,
     hub_velocities,
-    rate_limit_series,
+    steer_sequence,
     steer_targets,
+    SteerTargets,
     travel_direction_rate,
-    unwrap_series,
-    unwrap_step,
-    wrap_half_turn,
 )
 
 __all__ = ['Level', 'LimitFlags', 'LimitMessage', 'MeasuredState', 'MotionResult',
@@ -330,6 +328,11 @@ def wheel_tasks(forces: ArrayLike, steer_angle: ArrayLike, hub_velocity: ArrayLi
     return torque * factor[..., None], speed, demand, limited
 
 
+def _first(targets: SteerTargets) -> SteerTargets:
+    """Row 0 of targets computed for a batch of one."""
+    return SteerTargets(*(getattr(targets, name)[0] for name in SteerTargets.__slots__))
+
+
 def _rotate(x: float, y: float, angle: float) -> tuple[float, float]:
     c, s = math.cos(angle), math.sin(angle)
     return c * x - s * y, s * x + c * y
@@ -355,7 +358,7 @@ class MotionController:
         self.config = config
         self._steer = np.array(initial_steer, dtype=np.float64)
         self._alpha = np.zeros(3)
-        self._moving = np.zeros(3, dtype=bool)
+        self._rolling = np.zeros(3, dtype=bool)
         self._integral = np.zeros(3)
         self._ki = np.array(config.ki)
         self._kp = np.array(config.kp)
@@ -406,7 +409,7 @@ class MotionController:
         """
         self.reset_integrators()
         self._t = None
-        self._moving[:] = False
+        self._rolling[:] = False
         self._alpha[:] = 0.0
 
     def step(self, t: float, reference: ArrayLike, state: MeasuredState) -> MotionResult:
@@ -483,19 +486,20 @@ class MotionController:
         alloc = allocate(demand[:2], demand[2], self.geometry, self.vehicle.mu_max,
                          cfg.min_wheel_load_fraction)
         hub = hub_velocities(vd, rd, self.geometry)
-        targets = steer_targets(hub, alloc.forces,
-                                cfg.cornering_stiffness if cfg.setup.dynamic else None,
-                                cfg.standstill_speed, cfg.standstill_force)
+        both_targets = steer_targets(hub[None], alloc.forces[None],
+                                     cfg.cornering_stiffness if cfg.setup.dynamic else None,
+                                     cfg.standstill_speed, cfg.standstill_force,
+                                     cfg.standstill_blend)
         step_dt = dt if dt > 0.0 else cfg.max_step
-        max_change = cfg.steer_rate_max * step_dt
         previous = self._steer.copy()
-        wanted = np.where(targets.hold, 0.0, wrap_half_turn(targets.angle - previous))
-        steer, rate_limited = unwrap_step(targets.angle, targets.hold, previous, max_change)
+        seq = steer_sequence(both_targets, previous, cfg.steer_rate_max * step_dt)
+        steer, rate_limited, wanted = seq.angle[0], seq.limited[0], seq.wanted[0]
+        targets = _first(both_targets)
 
         hub_acc = hub_accelerations(ref[:2], vd, rd, ref[2], self.geometry)
-        rate = travel_direction_rate(hub, hub_acc, targets.moving)
+        rate = travel_direction_rate(hub, hub_acc, targets.rolling)
         if dt > 0.0:
-            both = targets.moving & self._moving
+            both = targets.rolling & self._rolling
             rate = rate + np.where(both, (targets.slip_angle - self._alpha) / dt, 0.0)
             rate = np.where(rate_limited, (steer - previous) / dt, rate)
         rate = np.clip(rate, -cfg.steer_rate_max, cfg.steer_rate_max)
@@ -506,7 +510,7 @@ class MotionController:
 
         self._steer[:] = steer
         self._alpha[:] = targets.slip_angle
-        self._moving[:] = targets.moving
+        self._rolling[:] = targets.rolling
         applied = np.array([alloc.accel[0], alloc.accel[1], float(alloc.yaw_accel)])
         self._last_demand[:] = demand
         self._last_limited = bool(alloc.friction_limited) or bool(torque_limited)
@@ -605,22 +609,19 @@ def plan_drive(reference: ArrayLike, velocity: ArrayLike, yaw_rate: ArrayLike, d
     hub = hub_velocities(v, r, geometry)
     targets = steer_targets(hub, alloc.forces,
                             config.cornering_stiffness if config.setup.dynamic else None,
-                            config.standstill_speed, config.standstill_force)
+                            config.standstill_speed, config.standstill_force,
+                            config.standstill_blend)
     max_change = np.full(n, config.steer_rate_max * dt)
     if n:
         max_change[0] = config.steer_rate_max * config.max_step
-    steer = unwrap_series(targets.angle, targets.hold, init)
+    seq = steer_sequence(targets, init, max_change)
+    steer, rate_limited = seq.angle, seq.limited
     previous = np.concatenate([init[None, :], steer[:-1]], axis=0)
-    if np.any(np.abs(steer - previous) > max_change[:, None]):
-        steer, rate_limited = rate_limit_series(targets.angle, targets.hold, init, max_change)
-        previous = np.concatenate([init[None, :], steer[:-1]], axis=0)
-    else:
-        rate_limited = np.zeros(steer.shape, dtype=bool)
     hub_acc = hub_accelerations(ref[:, :2], v, r, ref[:, 2], geometry)
-    rate = travel_direction_rate(hub, hub_acc, targets.moving)
-    moving_prev = np.concatenate([np.zeros((1, 3), dtype=bool), targets.moving[:-1]], axis=0)
+    rate = travel_direction_rate(hub, hub_acc, targets.rolling)
+    rolling_prev = np.concatenate([np.zeros((1, 3), dtype=bool), targets.rolling[:-1]], axis=0)
     alpha_prev = np.concatenate([np.zeros((1, 3)), targets.slip_angle[:-1]], axis=0)
-    diff_rate = np.where(moving_prev & targets.moving, (targets.slip_angle - alpha_prev) / dt,
+    diff_rate = np.where(rolling_prev & targets.rolling, (targets.slip_angle - alpha_prev) / dt,
                          0.0)
     diff_rate[0] = 0.0
     rate = rate + diff_rate

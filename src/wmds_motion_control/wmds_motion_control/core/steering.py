@@ -12,10 +12,23 @@ Conventions
   δ_travel + π of a wheel rolling backwards, the same root is the solution of [8]
   with the sign of α flipped; so the lateral slip force always opposes the lateral
   slip velocity and slip never produces power (tested).
-- Standstill: below ``standstill_speed`` of its hub a wheel is oriented along its
-  force demand ρ_i (modulo π); below ``standstill_force`` as well, it keeps its
-  angle. Such a re-orientation is still a step of at most π/2, and the steer-rate
-  limit spreads it over several steps.
+- Standstill and low speed. Two weights, w_v = clip((|v_w| − v_0)/b, 0, 1) of the
+  direction of travel (v_0 = ``standstill_speed``, b = ``standstill_blend``; a
+  step at v_0 if b = 0) and w_F = clip(|F_w| / F_0, 0, 1) of the force demand
+  (F_0 = ``standstill_force``), make the target from the previous angle δ_k−1:
+
+      w_f = (1 − w_v)·w_F,   w = w_v + w_f,   d = wrap_π(ρ − δ_travel − α)
+      β = δ_travel + α + (w_f / w)·d
+      τ = δ_k−1 + w·wrap_π(β − δ_k−1)
+
+  (interpolation along the shorter way modulo π; where force and travel are
+  perpendicular the shorter way changes side, the one remaining switch). So a
+  moving wheel follows its travel, a standing wheel turns towards its force
+  demand (the direction the base is about to move in), a fading force leaves the
+  wheel where it is instead of chasing the direction of a vanishing vector, and a
+  base creeping through the threshold turns the wheel gradually instead of
+  switching between two directions. A standing wheel with a force re-orients by
+  at most π/2 (modulo π), spread over several steps by the steer-rate limit.
 """
 
 from __future__ import annotations
@@ -30,7 +43,7 @@ from .allocation import Geometry
 
 __all__ = ['SteerTargets', 'hub_velocities', 'hub_accelerations', 'travel_direction_rate',
            'wrap_angle', 'wrap_half_turn', 'solve_slip_angle', 'slip_residual',
-           'steer_targets', 'unwrap_step', 'unwrap_series', 'rate_limit_series',
+           'steer_targets', 'SteerSequence', 'steer_sequence',
            'SLIP_TOLERANCE', 'TIE_MARGIN']
 
 FloatArray = NDArray[np.float64]
@@ -190,33 +203,42 @@ def solve_slip_angle(force: ArrayLike, phi: ArrayLike, c_alpha: float,
 
 @dataclass(frozen=True, slots=True)
 class SteerTargets:
-    """Where each wheel should point (before modulo-π unwrapping).
+    """What each wheel should point along, before the modulo-π sequence.
 
     Attributes
     ----------
-    angle : ndarray, shape (..., 3)
-        Target steer angle, meaningful modulo π [rad]; δ_travel + α when moving, the
-        force direction at standstill.
-    slip_angle : ndarray, shape (..., 3)
-        α [rad] (zero unless moving with the dynamic model).
+    rolling_angle : ndarray, shape (..., 3)
+        δ_travel + α [rad].
+    force_angle : ndarray, shape (..., 3)
+        ρ, direction of the force demand [rad].
     travel : ndarray, shape (..., 3)
         δ_travel [rad].
+    slip_angle : ndarray, shape (..., 3)
+        α [rad] (zero unless moving with the dynamic model).
+    travel_weight : ndarray, shape (..., 3)
+        w_v in [0, 1].
+    force_weight : ndarray, shape (..., 3)
+        w_F in [0, 1].
     moving : ndarray of bool, shape (..., 3)
-        The hub is faster than ``standstill_speed``.
-    hold : ndarray of bool, shape (..., 3)
-        Standing and (almost) no force: keep the previous angle.
+        The hub is at least ``standstill_speed`` fast (slip is estimated).
+    rolling : ndarray of bool, shape (..., 3)
+        w_v = 1: the target is the direction of travel alone.
     """
 
-    angle: FloatArray
-    slip_angle: FloatArray
+    rolling_angle: FloatArray
+    force_angle: FloatArray
     travel: FloatArray
+    slip_angle: FloatArray
+    travel_weight: FloatArray
+    force_weight: FloatArray
     moving: BoolArray
-    hold: BoolArray
+    rolling: BoolArray
 
 
 def steer_targets(hub_velocity: ArrayLike, forces: ArrayLike, c_alpha: float | None,
-                  standstill_speed: float, standstill_force: float) -> SteerTargets:
-    """Target steer angles of the kinematic (``c_alpha`` None) or dynamic model [8], [9].
+                  standstill_speed: float, standstill_force: float,
+                  standstill_blend: float = 0.0) -> SteerTargets:
+    """Target directions and weights of the kinematic (``c_alpha`` None) or dynamic model.
 
     Parameters
     ----------
@@ -227,9 +249,11 @@ def steer_targets(hub_velocity: ArrayLike, forces: ArrayLike, c_alpha: float | N
     c_alpha : float > 0 or None
         Cornering stiffness [N/rad]; None for the kinematic model (α = 0).
     standstill_speed : float > 0
-        [m/s].
+        v_0 [m/s].
     standstill_force : float >= 0
-        [N].
+        F_0 [N].
+    standstill_blend : float >= 0
+        b [m/s].
 
     Returns
     -------
@@ -242,95 +266,117 @@ def steer_targets(hub_velocity: ArrayLike, forces: ArrayLike, c_alpha: float | N
     fmag = np.hypot(f[..., 0], f[..., 1])
     rho = np.arctan2(f[..., 1], f[..., 0])
     moving = speed >= standstill_speed
-    hold = ~moving & (fmag < max(standstill_force, 1e-12))
     if c_alpha is None:
         alpha = np.zeros_like(travel)
     else:
         alpha = np.where(moving, solve_slip_angle(fmag, wrap_angle(rho - travel), c_alpha), 0.0)
-    angle = np.where(moving, travel + alpha, rho)
-    return SteerTargets(angle=angle, slip_angle=alpha, travel=travel, moving=moving, hold=hold)
+    if standstill_blend > 0.0:
+        w_v = np.clip((speed - standstill_speed) / standstill_blend, 0.0, 1.0)
+    else:
+        w_v = moving.astype(np.float64)
+    if standstill_force > 0.0:
+        w_f = np.clip(fmag / standstill_force, 0.0, 1.0)
+    else:
+        w_f = (fmag > 0.0).astype(np.float64)
+    return SteerTargets(rolling_angle=travel + alpha, force_angle=rho, travel=travel,
+                        slip_angle=alpha, travel_weight=w_v, force_weight=w_f,
+                        moving=moving, rolling=w_v >= 1.0)
 
 
-def unwrap_step(target: ArrayLike, hold: ArrayLike, previous: ArrayLike,
-                max_change: float = math.inf) -> tuple[FloatArray, BoolArray]:
-    """One step of the continuous steer command: modulo π, nearest to ``previous``.
+@dataclass(frozen=True, slots=True)
+class SteerSequence:
+    """Commanded steer angles of :func:`steer_sequence`.
 
-    δ_k = δ_k−1 + clip(wrap_π(target − δ_k−1), ±max_change); δ_k = δ_k−1 where ``hold``.
-
-    Returns
-    -------
-    angle : ndarray, shape (3,)
-        Commanded, unwrapped steer angles [rad].
-    limited : ndarray of bool, shape (3,)
-        The step was cut by ``max_change`` (the steer-rate limit).
-    """
-    prev = np.asarray(previous, dtype=np.float64)
-    step = np.where(hold, 0.0, wrap_half_turn(np.asarray(target) - prev))
-    limited = np.abs(step) > max_change
-    return prev + np.clip(step, -max_change, max_change), limited
-
-
-def unwrap_series(target: ArrayLike, hold: ArrayLike, initial: ArrayLike) -> FloatArray:
-    """Continuous steer angles of a whole series, without a rate limit (vectorised).
-
-    Equals :func:`unwrap_step` applied step by step from ``initial`` (up to rounding):
-    the held targets are forward-filled, then the modulo-π increments are summed.
-
-    Parameters
+    Attributes
     ----------
-    target : array_like, shape (N, 3)
-        [rad].
-    hold : array_like of bool, shape (N, 3)
-    initial : array_like, shape (3,)
-        Steer angles before the first sample [rad].
-
-    Returns
-    -------
-    ndarray, shape (N, 3)
-        [rad].
-    """
-    tgt = np.asarray(target, dtype=np.float64)
-    h = np.asarray(hold, dtype=bool)
-    init = np.asarray(initial, dtype=np.float64)
-    n = tgt.shape[0]
-    full = np.concatenate([init[None, :], tgt], axis=0)
-    valid = np.concatenate([np.ones((1, 3), dtype=bool), ~h], axis=0)
-    idx = np.where(valid, np.arange(n + 1)[:, None], 0)
-    np.maximum.accumulate(idx, axis=0, out=idx)
-    filled = np.take_along_axis(full, idx, axis=0)
-    steps = wrap_half_turn(np.diff(filled, axis=0))
-    return init + np.cumsum(steps, axis=0)
-
-
-def rate_limit_series(target: ArrayLike, hold: ArrayLike, initial: ArrayLike,
-                      max_change: ArrayLike) -> tuple[FloatArray, BoolArray]:
-    """Continuous steer angles of a series with the steer-rate limit (step by step).
-
-    Parameters
-    ----------
-    target : array_like, shape (N, 3)
-        [rad].
-    hold : array_like of bool, shape (N, 3)
-    initial : array_like, shape (3,)
-        [rad].
-    max_change : array_like, shape (N,) or scalar
-        Largest change of each step, steer_rate_max·dt [rad].
-
-    Returns
-    -------
     angle : ndarray, shape (N, 3)
-        [rad].
+        Continuous (unwrapped) steer angles [rad].
     limited : ndarray of bool, shape (N, 3)
-        Where the rate limit cut the step.
+        The steer-rate limit cut the step.
+    wanted : ndarray, shape (N, 3)
+        The step asked for before the rate limit [rad].
     """
-    tgt = np.asarray(target, dtype=np.float64)
-    h = np.asarray(hold, dtype=bool)
-    n = tgt.shape[0]
+
+    angle: FloatArray
+    limited: BoolArray
+    wanted: FloatArray
+
+
+def _half_turn(x: float) -> float:
+    """Scalar :func:`wrap_half_turn`."""
+    w = x - math.pi * round(x / math.pi)
+    return w + math.pi if w <= -0.5 * math.pi + TIE_MARGIN else w
+
+
+def steer_sequence(targets: SteerTargets, initial: ArrayLike, max_change: ArrayLike,
+                   vectorise: bool = True) -> SteerSequence:
+    """Continuous steer commands of N steps from their targets (module notes).
+
+    δ_k = δ_k−1 + clip(wrap_π(τ_k − δ_k−1), ±max_change_k), where τ_k is the target
+    made from δ_k−1, the force and the travel directions with the targets' weights.
+    Rows where every wheel rolls (w_v = 1) do not depend on the previous angle;
+    when all rows roll and no step needs the rate limit, the sequence is computed
+    vectorised (a cumulative sum of modulo-π increments), otherwise step by step.
+
+    Parameters
+    ----------
+    targets : SteerTargets
+        Shape (N, 3) arrays.
+    initial : array_like, shape (3,)
+        Steer angles before the first step [rad].
+    max_change : array_like, shape (N,) or scalar
+        steer_rate_max·dt of each step [rad].
+    vectorise : bool
+        Allow the vectorised path (False: always step by step, for tests).
+
+    Returns
+    -------
+    SteerSequence
+    """
+    roll = np.asarray(targets.rolling_angle, dtype=np.float64)
+    n = roll.shape[0]
+    init = np.asarray(initial, dtype=np.float64)
     limit = np.broadcast_to(np.asarray(max_change, dtype=np.float64), (n,))
-    out = np.empty_like(tgt)
-    limited = np.zeros(tgt.shape, dtype=bool)
-    prev = np.array(initial, dtype=np.float64)
+    if vectorise and bool(np.all(targets.rolling)):
+        full = np.concatenate([init[None, :], roll], axis=0)
+        steps = wrap_half_turn(np.diff(full, axis=0))
+        angle = init + np.cumsum(steps, axis=0)
+        if not np.any(np.abs(steps) > limit[:, None]):
+            return SteerSequence(angle=angle, limited=np.zeros(roll.shape, dtype=bool),
+                                 wanted=steps)
+    rl = roll.tolist()
+    fa = np.asarray(targets.force_angle).tolist()
+    wv = np.asarray(targets.travel_weight).tolist()
+    wf = np.asarray(targets.force_weight).tolist()
+    lim = limit.tolist()
+    out = np.empty((n, 3))
+    limited = np.zeros((n, 3), dtype=bool)
+    wanted = np.zeros((n, 3))
+    prev = init.tolist()
     for k in range(n):
-        prev, limited[k] = unwrap_step(tgt[k], h[k], prev, float(limit[k]))
+        mk = lim[k]
+        rk, fk, vk, gk = rl[k], fa[k], wv[k], wf[k]
+        for i in range(3):
+            p = prev[i]
+            w_t, w_f = vk[i], gk[i]
+            if w_t >= 1.0:
+                target = rk[i]
+            else:
+                w_f *= 1.0 - w_t
+                w = w_t + w_f
+                if w <= 0.0:
+                    continue  # hold: no step
+                # Force -> travel, the shorter way round modulo π.
+                base = rk[i] + (w_f / w) * _half_turn(fk[i] - rk[i])
+                target = p + w * _half_turn(base - p)
+            step = _half_turn(target - p)
+            wanted[k, i] = step
+            if step > mk:
+                step = mk
+                limited[k, i] = True
+            elif step < -mk:
+                step = -mk
+                limited[k, i] = True
+            prev[i] = p + step
         out[k] = prev
-    return out, limited
+    return SteerSequence(angle=out, limited=limited, wanted=wanted)

@@ -87,8 +87,9 @@ motion_control:
     pi_integrator_limit_yaw: 2.0          # anti-windup clamp [rad/s²]
     yaw_accel_filter_time_constant: 0.02  # filtered differentiator of the yaw rate [s]
     desired_state_time_constant: 2.0      # pull of the integrated desired state to the measured [s]
-    standstill_speed: 0.05                # below: orient the wheel along its force [m/s]
-    standstill_force: 5.0                 # below (and standing): keep the steer angle [N]
+    standstill_speed: 0.1                 # below: orient the wheel along its force [m/s]
+    standstill_blend: 0.1                 # above, over this band: blend to the travel direction [m/s]
+    standstill_force: 50.0                # standing: from it follow the force fully, below partly [N]
     steer_rate_max: 20.0                  # steer-rate limit [rad/s] (90° in 0.1 s needs 15.7 mean)
     min_wheel_load_fraction: 0.05         # wheel-lift limiting target, fraction of m·g/3 [-]
     state_timeout: 0.05                   # /wmds/odom, /wmds/imu older: zero torque, ERROR [s]

@@ -248,3 +248,13 @@ def test_unknown_and_write_only_registers_get_no_reply() -> None:
     assert inv.counters.unknown_reads == 2
     inv.receive(cmd('30 10 00'), 0.0)             # writing a measured value: ignored
     assert inv.counters.unsupported_writes == 1
+
+
+def test_torque_mode_stops_driving_beyond_n_max() -> None:
+    inv = enabled()
+    inv.receive(cmd('90 ff 3f'), 0.0)
+    n_max_wheel = 6500 * 2 * math.pi / 60 / 5
+    inv.measure(0.0, 1.01 * n_max_wheel, 0.0)
+    assert inv.torque_command(0.0) == 0.0
+    inv.receive(cmd('90 01 c0'), 0.0)             # braking torque is still allowed
+    assert inv.torque_command(0.0) < 0.0

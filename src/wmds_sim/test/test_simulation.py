@@ -105,3 +105,29 @@ def test_the_run_is_deterministic() -> None:
     _drive(a, 0.5, 6000, 20000)
     _drive(b, 0.5, 6000, 20000)
     assert a.true_state() == b.true_state()
+
+
+@pytest.mark.parametrize('interpolate', [True, False])
+def test_steer_follows_a_setpoint_ramp_closer_with_interpolation(interpolate: bool) -> None:
+    sim, _ = _armed_sim(steer_setpoint_interpolation=interpolate)
+    rate = 3.0  # [rad/s] at the steer axis
+    counts_per_rad = 5 * 65536 / (2 * math.pi)
+    worst = 0.0
+    for k in range(600):
+        frames = []
+        if k % 20 == 0:
+            sim._counter += 1  # type: ignore[attr-defined]
+            frames.append(keepalive(sim._counter))  # type: ignore[attr-defined]
+        t = k * sim.dt
+        if k % 5 == 0:
+            raw = round(rate * t * counts_per_rad)
+            frames += [CanFrame(rx, b'\x6e' + raw.to_bytes(4, 'little', signed=True))
+                       for rx in (0x211, 0x212, 0x213)]
+            frames += [CanFrame(rx, b'\x90\x00\x00') for rx in (0x201, 0x202, 0x203)]
+        sim.step(frames)
+        if k > 200:
+            worst = max(worst, abs(rate * (k + 1) * sim.dt - sim.dyn.steer[0]))
+    if interpolate:
+        assert worst < 0.01          # below 0.6° behind a 170 °/s ramp
+    else:
+        assert worst > 0.02          # a pure position loop lags by rate / bandwidth

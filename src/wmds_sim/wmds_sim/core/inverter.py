@@ -14,7 +14,8 @@ behaviour is written here from bamocar.md on its own terms:
 - ``8E 00 00`` clears the latched errors, only while locked (refused, counted,
   while enabled); a condition still present latches again at once;
 - ``90`` torque setpoint (digits · full scale / 32767), used in torque mode
-  (traction, and steer when ``steer_mode`` is ``torque``);
+  (traction, and steer when ``steer_mode`` is ``torque``); no torque that would
+  drive the motor beyond N_max (0xC8);
 - ``6E`` position setpoint (counts at the motor, 65536 per motor revolution by
   default, × gear ratio per steer revolution), used by steer drives in position
   mode with the internal position loop of :mod:`.servo`. The setpoint is
@@ -468,7 +469,12 @@ class InverterEmulator:
         if cfg.mode is AxisMode.TORQUE:
             if not self._setpoint_seen:
                 return max(-cfg.torque_limit, min(cfg.torque_limit, -cfg.hold_gain * m.speed))
-            return self.torque_digits * cfg.torque_full_scale / INT16_LIMIT
+            torque = self.torque_digits * cfg.torque_full_scale / INT16_LIMIT
+            rpm = self._motor_rpm()
+            if (rpm >= cfg.speed_max_rpm and torque > 0.0) or \
+                    (rpm <= -cfg.speed_max_rpm and torque < 0.0):
+                return 0.0  # the drive's speed limit N_max (a wheel spinning in the air)
+            return torque
         assert cfg.servo is not None
         if not self._setpoint_seen:
             return steer_servo_torque(cfg.servo, self._hold_angle - m.angle, m.speed)

@@ -205,3 +205,72 @@ def test_setup_changes_only_while_stopped(node: NodeProcess, probe: Probe) -> No
     # An unknown set-up is refused by the choices rule even while stopped.
     res = _set(probe, 'setup', 'fastest')
     assert not res.results[0].successful and 'kinOLC' in res.results[0].reason
+
+
+def test_mca_to_motion_control_over_dds(graph_env: dict[str, str], profile_path: str,
+                                        probe: Probe) -> None:
+    """vehicle input (probe) → mca → motion_control, with the probe as the plant's sensors."""
+    probe.subscribe(topics.WHEEL_CMD, JointState)
+    probe.subscribe(topics.ACCEL_REF, AccelStamped)
+    probe.subscribe(topics.DIAGNOSTICS, DiagnosticArray, 10)
+    vehicle_imu = probe.publisher(topics.VEHICLE_IMU, Imu)
+    feed = Feeder(probe)
+    mca = NodeProcess('wmds_mca', 'mca', params_files=[profile_path], env=graph_env)
+    mc = NodeProcess('wmds_motion_control', 'motion_control', params_files=[profile_path],
+                     env=graph_env)
+    sent: dict[float, float] = {}
+
+    def cycle(a_x: float, odom: bool = True) -> None:
+        now = probe.now()
+        stamp = seconds_stamp(now)
+        m = Imu()
+        m.header.stamp = stamp
+        m.header.frame_id = topics.FRAME_VEHICLE
+        m.orientation_covariance[0] = -1.0
+        m.linear_acceleration.x = a_x
+        vehicle_imu.publish(m)
+        sent[stamp_seconds(stamp)] = a_x
+        if odom:
+            o = Odometry()
+            o.header.stamp = stamp
+            o.pose.pose.orientation.w = 1.0
+            feed.odom.publish(o)
+        s = Imu()
+        s.header.stamp = stamp
+        feed.imu.publish(s)
+
+    def run_until(condition: Callable[[], Any], timeout: float, **kw: Any) -> Any:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            cycle(**kw)
+            result = condition()
+            if result:
+                return result
+            time.sleep(0.005)
+        return None
+
+    with mca, mc:
+        # Braking at 3 m/s²: the MCA asks the base for about −3 m/s², the wheels brake.
+        braking = run_until(lambda: [m for m in probe.messages(topics.WHEEL_CMD)
+                                     if m.effort[0] < -10.0], 40.0, a_x=-3.0)
+        assert braking, mca.output()[-2000:] + mc.output()[-2000:]
+        cmds = probe.messages(topics.WHEEL_CMD)
+        refs = {stamp_seconds(m.header.stamp): m for m in probe.messages(topics.ACCEL_REF)}
+        # Every command carries the stamp of a /vehicle/imu sample, through both nodes.
+        assert all(stamp_seconds(c.header.stamp) in sent for c in cmds)
+        assert all(stamp_seconds(c.header.stamp) in refs for c in cmds)
+        last = braking[-1]
+        ref = refs[stamp_seconds(last.header.stamp)]
+        assert ref.accel.linear.x < -2.0
+        assert all(t < 0 for t in last.effort[:3])
+        # The odometry stops: motion_control zeroes the torque and reports ERROR.
+
+        def stale() -> bool:
+            msgs = probe.messages(topics.WHEEL_CMD)
+            err = [s for s in _statuses(probe) if s.level[0] == ERROR
+                   and 'stale' in s.message]
+            return bool(msgs) and not any(msgs[-1].effort) and bool(err)
+
+        assert run_until(stale, 20.0, a_x=-3.0, odom=False)
+    assert mc.returncode == 0, mc.output()[-2000:]
+    assert mca.returncode == 0, mca.output()[-2000:]

@@ -209,7 +209,7 @@ def test_setup_changes_only_while_stopped(node: NodeProcess, probe: Probe) -> No
 
 def test_mca_to_motion_control_over_dds(graph_env: dict[str, str], profile_path: str,
                                         probe: Probe) -> None:
-    """vehicle input (probe) → mca → motion_control, with the probe as the plant's sensors."""
+    """Vehicle input (probe) → mca → motion_control; the probe plays the plant's sensors."""
     probe.subscribe(topics.WHEEL_CMD, JointState)
     probe.subscribe(topics.ACCEL_REF, AccelStamped)
     probe.subscribe(topics.DIAGNOSTICS, DiagnosticArray, 10)

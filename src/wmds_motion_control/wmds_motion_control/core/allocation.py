@@ -146,9 +146,7 @@ def friction_demand(forces: ArrayLike, loads: ArrayLike) -> FloatArray:
     f = np.asarray(forces, dtype=np.float64)
     fz = np.asarray(loads, dtype=np.float64)
     mag = np.hypot(f[..., 0], f[..., 1])
-    with np.errstate(divide='ignore', invalid='ignore'):
-        mu = mag / fz
-    return np.where(fz > 0.0, mu, np.inf)
+    return np.divide(mag, fz, out=np.full(mag.shape, np.inf), where=fz > 0.0)
 
 
 @dataclass(frozen=True, slots=True)

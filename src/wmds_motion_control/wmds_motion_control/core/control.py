@@ -323,8 +323,9 @@ def wheel_tasks(forces: ArrayLike, steer_angle: ArrayLike, hub_velocity: ArrayLi
     speed = (v[..., 0] * c + v[..., 1] * s) / wheel_radius
     demand = np.max(np.abs(torque), axis=-1)
     limited = demand > torque_max
-    with np.errstate(divide='ignore', invalid='ignore'):
-        factor = np.where(limited, torque_max / demand, 1.0)
+    if not np.any(limited):
+        return torque, speed, demand, limited
+    factor = np.divide(torque_max, demand, out=np.ones(demand.shape), where=limited)
     return torque * factor[..., None], speed, demand, limited
 
 

@@ -108,9 +108,8 @@ def travel_direction_rate(hub_velocity: ArrayLike, hub_acceleration: ArrayLike,
     dv = np.asarray(hub_acceleration, dtype=np.float64)
     speed2 = v[..., 0] ** 2 + v[..., 1] ** 2
     m = np.asarray(moving, dtype=bool)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        rate = (v[..., 0] * dv[..., 1] - v[..., 1] * dv[..., 0]) / speed2
-    return np.where(m, rate, 0.0)
+    cross = v[..., 0] * dv[..., 1] - v[..., 1] * dv[..., 0]
+    return np.divide(cross, speed2, out=np.zeros(cross.shape), where=m & (speed2 > 0.0))
 
 
 def wrap_angle(x: ArrayLike) -> FloatArray:
@@ -179,7 +178,9 @@ def solve_slip_angle(force: ArrayLike, phi: ArrayLike, c_alpha: float,
     True
     """
     f = np.asarray(force, dtype=np.float64)
-    ph = np.broadcast_to(np.asarray(phi, dtype=np.float64), f.shape)
+    ph = np.asarray(phi, dtype=np.float64)
+    if ph.shape != f.shape:
+        ph = np.broadcast_to(ph, f.shape)
     if np.any(f < 0.0):
         raise ValueError('slip equation: |F| must be >= 0')
     bound = f / c_alpha

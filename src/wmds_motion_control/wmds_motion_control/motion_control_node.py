@@ -6,29 +6,35 @@ controller and one /motion_control/wheel_cmd, carrying the stamp of the input it
 was computed from (the /vehicle/imu stamp the MCA propagated).
 
 Parameters
-    The vehicle's (``/**`` section: mass, cg_height, triangle_edge, yaw_inertia,
-    steer_inertia, wheel_radius, gear_ratio, wheel_torque_max, steer_torque_max,
-    mu_max) and the node's own (:data:`MOTION_CONTROL_SPECS`: setup,
-    cornering_stiffness, pi_*, yaw_accel_filter_time_constant,
-    desired_state_time_constant, standstill_speed, standstill_force,
-    steer_rate_max, min_wheel_load_fraction, state_timeout, max_step,
-    drive_efficiency, recuperation_power_min). The node's own parameters change
-    at run time only while /safety/stop is true (and before any /safety/stop
-    arrived, which counts as stopped).
+----------
+The vehicle's (``/**`` section: mass, cg_height, triangle_edge, yaw_inertia,
+steer_inertia, wheel_radius, gear_ratio, wheel_torque_max, steer_torque_max,
+mu_max) and the node's own (:data:`MOTION_CONTROL_SPECS`: setup,
+cornering_stiffness, pi_*, yaw_accel_filter_time_constant,
+desired_state_time_constant, standstill_speed, standstill_blend,
+standstill_force, steer_rate_max, min_wheel_load_fraction, state_timeout,
+max_step, drive_efficiency, recuperation_power_min). The node's own parameters
+change at run time only while /safety/stop is true (and before any /safety/stop
+arrived, which counts as stopped).
+
 Subscriptions
-    /mca/accel_ref (geometry_msgs/AccelStamped): the demand, the working loop.
-    /wmds/odom (nav_msgs/Odometry): velocity in `base_link`, yaw rate, yaw.
-    /wmds/imu (sensor_msgs/Imu): accelerations and yaw rate (closed loop).
-    /safety/stop (std_msgs/Bool, latched): true while not ARMED; the PI
-    integrators stay reset while it is true.
+-------------
+- /mca/accel_ref (geometry_msgs/AccelStamped): the demand; its callback is the
+  working loop (one controller step, one command, the heartbeat).
+- /wmds/odom (nav_msgs/Odometry): velocity in `base_link`, yaw rate, yaw.
+- /wmds/imu (sensor_msgs/Imu): accelerations and yaw rate (closed loop).
+- /safety/stop (std_msgs/Bool, latched): true while not ARMED; the PI
+  integrators stay reset while it is true.
+
 Publications
-    /motion_control/wheel_cmd (sensor_msgs/JointState): names WHEEL_JOINTS;
-    position [0, 0, 0, δ1, δ2, δ3]; velocity [ω1, ω2, ω3, δ̇1, δ̇2, δ̇3];
-    effort [T1, T2, T3, 0, 0, 0].
-    /wmds/heartbeat, /diagnostics (through Health): ERROR on stale state (older
-    than ``state_timeout``: torque zero), bad input (non-finite, out of order:
-    torque zero) and wheel lift; WARN on the friction, torque, steer-rate and
-    integrator limits.
+------------
+- /motion_control/wheel_cmd (sensor_msgs/JointState): names WHEEL_JOINTS;
+  position [0, 0, 0, δ1, δ2, δ3]; velocity [ω1, ω2, ω3, δ̇1, δ̇2, δ̇3];
+  effort [T1, T2, T3, 0, 0, 0].
+- /wmds/heartbeat, /diagnostics (through Health): ERROR on stale state (older
+  than ``state_timeout``: torque zero), bad input (non-finite, out of order:
+  torque zero) and wheel lift; WARN on the friction, torque, steer-rate and
+  integrator limits.
 """
 
 from __future__ import annotations

@@ -62,7 +62,7 @@ BoolArray = NDArray[np.bool_]
 
 
 class Level(enum.IntEnum):
-    """Severity of a limit (the values of diagnostic_msgs' levels)."""
+    """Severity of a limit (the values of the /diagnostics levels WARN and ERROR)."""
 
     WARN = 1
     ERROR = 2

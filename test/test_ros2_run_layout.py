@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import filecmp
-import importlib.util
 import os
 from pathlib import Path
 import signal
@@ -36,22 +35,6 @@ EXECUTABLES = {
     'plant': ('wmds_sim', 'wmds_sim.plant_node'),
     'recorder': ('wmds_bringup', 'wmds_bringup.recorder_node'),
 }
-
-
-def _written(module: str) -> bool:
-    try:
-        return importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:
-        return False
-
-
-def _cases() -> list[object]:
-    cases = []
-    for executable, (package, module) in EXECUTABLES.items():
-        marks = [] if _written(module) else [
-            pytest.mark.xfail(reason='not written yet', strict=True)]
-        cases.append(pytest.param(executable, package, id=executable, marks=marks))
-    return cases
 
 
 @pytest.fixture(scope='module')
@@ -110,7 +93,8 @@ def test_colcon_installs_every_package_and_the_profiles(
 
 
 @pytest.mark.graph
-@pytest.mark.parametrize(('executable', 'package'), _cases())
+@pytest.mark.parametrize(('executable', 'package'),
+                         [(e, p) for e, (p, _) in EXECUTABLES.items()], ids=list(EXECUTABLES))
 def test_ros2_run_starts_the_node_with_the_profile(
         executable: str, package: str, colcon_install: dict[str, object],
         ros_domain: int, can_channel: str, probe: object, tmp_path: Path) -> None:

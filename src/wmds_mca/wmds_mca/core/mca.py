@@ -73,7 +73,7 @@ from .types import FloatArray
 
 __all__ = [
     'GRAVITY', 'PERCEPTION_TILT_RATE', 'PERCEPTION_TILT_ACCEL', 'TILT_CONVENTIONS', 'MCA_SPECS',
-    'MCA_INPUT_SPECS', 'MCA_NODE_SPECS',
+    'MCA_INPUT_SPECS', 'MCA_NODE_SPECS', 'input_problem',
     'McaParams', 'BaseState', 'McaOutput', 'Mca', 'LowPass', 'LpTuning', 'ViolationCount',
     'PerceptionMonitor', 'stability_problems', 'mca_problems', 'discretize_lowpass',
     'tilt_angles', 'earth_to_ds', 'pretune', 'scale_tuning', 'step_response',
@@ -149,6 +149,66 @@ MCA_INPUT_SPECS: tuple[ParamSpec, ...] = (
 
 #: Every parameter of the mca node.
 MCA_NODE_SPECS: tuple[ParamSpec, ...] = MCA_SPECS + MCA_INPUT_SPECS
+
+
+def input_problem(a_x: float, a_y: float, yaw_rate: float, stamp: float, now: float,
+                  last_stamp: float | None, max_age: float = 0.1, accel_max: float = 30.0,
+                  yaw_rate_max: float = 3.0, source: str = '/vehicle/imu') -> str:
+    """Why an input sample must be dropped (issue 2 item 7), or ``''``.
+
+    Parameters
+    ----------
+    a_x, a_y : float
+        linear_acceleration x, y [m/s²].
+    yaw_rate : float
+        angular_velocity z [rad/s].
+    stamp : float
+        The sample's header stamp [s].
+    now : float
+        The receiver's time [s] (passed in: the core reads no clock).
+    last_stamp : float or None
+        Stamp of the previous accepted sample [s].
+    max_age : float > 0
+        Largest age of the stamp, and largest lead into the future [s].
+    accel_max, yaw_rate_max : float > 0
+        Plausibility limits [m/s²], [rad/s].
+    source : str
+        Topic name for the message.
+
+    Examples
+    --------
+    >>> input_problem(float('nan'), 0.0, 0.0, 10.0, 10.0, None)
+    '/vehicle/imu linear_acceleration.x = nan m/s², must be finite'
+    >>> input_problem(0.0, 0.0, 0.0, 9.8, 10.0, None)
+    '/vehicle/imu stamp 200 ms old, must be at most 100 ms (input_max_age)'
+    >>> input_problem(0.0, 0.0, 0.0, 10.0, 10.0, 10.0)[:44]
+    '/vehicle/imu stamp 10.000000 s is not after '
+    """
+    for name, value, unit in (('linear_acceleration.x', a_x, 'm/s²'),
+                              ('linear_acceleration.y', a_y, 'm/s²'),
+                              ('angular_velocity.z (yaw rate)', yaw_rate, 'rad/s')):
+        if not math.isfinite(value):
+            return f'{source} {name} = {value} {unit}, must be finite'
+    for name, value in (('linear_acceleration.x', a_x), ('linear_acceleration.y', a_y)):
+        if abs(value) > accel_max:
+            return (f'{source} {name} = {value:g} m/s², must be within ±{accel_max:g} m/s² '
+                    f'(input_accel_max)')
+    if abs(yaw_rate) > yaw_rate_max:
+        return (f'{source} angular_velocity.z (yaw rate) = {yaw_rate:g} rad/s, must be within '
+                f'±{yaw_rate_max:g} rad/s (input_yaw_rate_max)')
+    if not math.isfinite(stamp):
+        return f'{source} stamp {stamp} s, must be finite'
+    age = now - stamp
+    if age > max_age:
+        return (f'{source} stamp {age * 1e3:.0f} ms old, must be at most {max_age * 1e3:g} ms '
+                f'(input_max_age)')
+    if age < -max_age:
+        return (f'{source} stamp {-age * 1e3:.0f} ms in the future, must be at most '
+                f'{max_age * 1e3:g} ms ahead (input_max_age; clocks out of step?)')
+    if last_stamp is not None and stamp <= last_stamp:
+        return (f'{source} stamp {stamp:.6f} s is not after the previous sample at '
+                f'{last_stamp:.6f} s: time must not go backwards')
+    return ''
 
 
 def stability_problems(tau_v: float, tau_d: float, lp_time_constant: float,

@@ -1,0 +1,347 @@
+"""vehicle_input and mca as real processes over DDS, observed by a probe in the test."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+import signal
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+from wmds_common.msgs import seconds_stamp, stamp_seconds, yaw_quaternion
+from wmds_common.process import NodeProcess
+from wmds_common.testing import Probe
+import wmds_common.topics as topics
+from wmds_mca.core.maneuvers import study_tuning
+from wmds_mca.core.mca import BaseState, earth_to_ds, Mca, McaParams
+
+pytestmark = pytest.mark.graph
+
+#: Deep reader queues: the probe must not lose samples while the test thread works.
+DEEP = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+ERROR = 2
+
+
+def start(package_exe: str, profile: str, env: dict[str, str], **overrides: Any
+          ) -> NodeProcess:
+    return NodeProcess('wmds_mca', package_exe, [profile], overrides, env=env).start()
+
+
+def publish_odom(pub: Any, probe: Probe, x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
+                 vx: float = 0.0, vy: float = 0.0, yaw_rate: float = 0.0) -> None:
+    msg = Odometry()
+    msg.header.stamp = probe.node.get_clock().now().to_msg()
+    msg.header.frame_id = topics.FRAME_ODOM
+    msg.child_frame_id = topics.FRAME_BASE
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = yaw_quaternion(yaw)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = vx, vy
+    msg.twist.twist.angular.z = yaw_rate
+    pub.publish(msg)
+
+
+def imu_msg(stamp: float, a_x: float = 0.0, a_y: float = 0.0, yaw_rate: float = 0.0) -> Imu:
+    msg = Imu()
+    msg.header.stamp = seconds_stamp(stamp)
+    msg.header.frame_id = topics.FRAME_VEHICLE
+    msg.orientation_covariance[0] = -1.0
+    msg.linear_acceleration.x, msg.linear_acceleration.y = a_x, a_y
+    msg.angular_velocity.z = yaw_rate
+    return msg
+
+
+def statuses(probe: Probe, node: str) -> list[Any]:
+    return [s for m in probe.messages(topics.DIAGNOSTICS) for s in m.status if s.name == node]
+
+
+def wait_status(probe: Probe, node: str, level: int, text: str, timeout: float = 20.0) -> Any:
+    return probe.wait_for(lambda: [s for s in statuses(probe, node)
+                                   if s.level[0] == level and text in s.message], timeout)
+
+
+def core_params(profile: str, **overrides: Any) -> McaParams:
+    from wmds_common.core.profiles import load_profile
+    values = load_profile(profile).for_node('mca')
+    values.update(overrides)
+    return McaParams.from_params(values)
+
+
+def test_chain_propagates_stamps_and_equals_the_pure_core(probe: Probe, graph_env: dict,
+                                                          profile_path: str) -> None:
+    imu = probe.subscribe(topics.VEHICLE_IMU, Imu, DEEP)
+    accel = probe.subscribe(topics.ACCEL_REF, AccelStamped, DEEP)
+    tilt = probe.subscribe(topics.TILT, Vector3Stamped, DEEP)
+    done = probe.subscribe(topics.VEHICLE_DONE, Bool, topics.LATCHED_QOS)
+    odom = probe.publisher(topics.ODOM, Odometry)
+    probe.node.create_timer(0.02, lambda: publish_odom(odom, probe))   # base at rest
+    overrides = {'input_max_age': 5.0}      # a loaded test host must not drop samples here
+    mca = start('mca', profile_path, graph_env, **overrides)
+    vin = start('vehicle_input', profile_path, graph_env, maneuver='t_junction_6',
+                autostart=False)
+    try:
+        assert probe.wait_for(lambda: len(accel) > 50, 30.0), 'the chain does not run'
+        reply = probe.call(Trigger, '/vehicle_input/start', timeout=20.0)
+        assert reply.success, reply.message
+        assert probe.wait_for(lambda: any(m.data for m in list(done)), 30.0)
+        time.sleep(0.5)
+    finally:
+        assert vin.stop() == 0 and mca.stop() == 0
+    inputs = sorted(imu, key=lambda m: stamp_seconds(m.header.stamp))
+    outputs = {stamp_seconds(m.header.stamp): m for m in list(accel)}
+    tilts = {stamp_seconds(m.header.stamp): m for m in list(tilt)}
+    by_stamp = {stamp_seconds(m.header.stamp): m for m in inputs}
+    moving = [stamp_seconds(m.header.stamp) for m in inputs
+              if (m.linear_acceleration.x, m.linear_acceleration.y, m.angular_velocity.z)
+              != (0.0, 0.0, 0.0)]
+    assert len(moving) > 700, 'the manoeuvre did not reach the probe'
+    # every output of the manoeuvre and after carries the stamp of an input (the probe
+    # may have joined the stream late: the comparison starts at rest)
+    unknown = [t for t in outputs if t not in by_stamp]
+    begin = max(unknown, default=-math.inf)
+    assert begin < moving[0] - 0.1, f'outputs with stamps not seen on /vehicle/imu: {unknown}'
+    assert sum(m.linear_acceleration.x < -5.99 for m in inputs) > 150   # the braking phase
+    # the pure core on the same accepted samples, from rest
+    core = Mca(core_params(profile_path, **overrides))
+    worst = 0.0
+    compared = moved = 0
+    for msg in inputs:
+        t = stamp_seconds(msg.header.stamp)
+        if t <= begin or t not in outputs:
+            continue
+        out = core.step(msg.linear_acceleration.x, msg.linear_acceleration.y,
+                        msg.angular_velocity.z, BaseState())
+        node_out = outputs[t].accel
+        worst = max(worst, abs(node_out.linear.x - out.accel_x),
+                    abs(node_out.linear.y - out.accel_y), abs(node_out.angular.z - out.yaw_accel),
+                    abs(tilts[t].vector.x - out.roll), abs(tilts[t].vector.y - out.pitch))
+        compared += 1
+        moved += abs(out.tilt_x) > 0.1
+    assert compared > 800 and worst < 1e-9
+    assert moved > 100          # the comparison covered a real tilt
+
+
+def test_washout_brings_the_base_back_with_a_test_local_double_integrator(
+        probe: Probe, graph_env: dict, profile_path: str) -> None:
+    dt = 1.0 / 200.0
+    state = {'x': 0.0, 'y': 0.0, 'yaw': 0.0, 'r': 0.0, 'vx': 0.0, 'vy': 0.0}
+    track: list[tuple[float, float]] = []
+    odom = probe.publisher(topics.ODOM, Odometry)
+
+    def send() -> None:
+        vx, vy = earth_to_ds(state['vx'], state['vy'], state['yaw'])
+        publish_odom(odom, probe, state['x'], state['y'], state['yaw'], vx, vy, state['r'])
+
+    def integrate(msg: AccelStamped) -> None:
+        a = msg.accel
+        state['r'] += a.angular.z * dt
+        state['yaw'] += state['r'] * dt
+        c, s = math.cos(state['yaw']), math.sin(state['yaw'])
+        state['vx'] += (c * a.linear.x - s * a.linear.y) * dt
+        state['vy'] += (s * a.linear.x + c * a.linear.y) * dt
+        state['x'] += state['vx'] * dt
+        state['y'] += state['vy'] * dt
+        track.append((time.monotonic(), math.hypot(state['x'], state['y'])))
+        send()
+
+    probe.node.create_subscription(AccelStamped, topics.ACCEL_REF, integrate, DEEP)
+    probe.node.create_timer(0.02, send)
+    done = probe.subscribe(topics.VEHICLE_DONE, Bool, topics.LATCHED_QOS)
+    d, T = study_tuning('t_junction_6', 1.0)
+    mca = start('mca', profile_path, graph_env, lp_damping=d, lp_time_constant=T,
+                input_max_age=5.0)      # a loaded test host must not drop samples here
+    vin = start('vehicle_input', profile_path, graph_env, maneuver='t_junction_6',
+                autostart=False)
+    try:
+        assert probe.wait_for(lambda: len(track) > 50, 30.0), 'the chain does not run'
+        assert probe.call(Trigger, '/vehicle_input/start', timeout=20.0).success
+        assert probe.wait_for(lambda: any(m.data for m in list(done)), 30.0)
+        t_end = time.monotonic()
+        probe.wait_for(lambda: track[-1][0] > t_end + 20.0, 40.0)
+    finally:
+        assert vin.stop() == 0 and mca.stop() == 0
+    distances = [r for _, r in track]
+    peak = max(distances)
+    print(f'base: peak distance {peak:.1f} m, {distances[-1]:.1f} m 20 s after the end')
+    assert peak > 20.0                                  # the T-junction moved the base
+    assert distances[-1] < 0.5 * peak                   # and the washout brings it back
+    tail = [r for t, r in track if t > track[-1][0] - 5.0]
+    assert tail[-1] < tail[0]                           # still approaching the origin
+
+
+BAD_INPUTS = [
+    ({'a_x': math.nan}, 'linear_acceleration.x = nan'),
+    ({'yaw_rate': math.inf}, 'angular_velocity.z (yaw rate) = inf'),
+    ({'a_y': 31.0}, 'linear_acceleration.y = 31 m/s², must be within ±30'),
+    ({'yaw_rate': -3.5}, 'yaw rate) = -3.5 rad/s, must be within ±3'),
+    ({'age': 0.5}, 'ms old, must be at most 100 ms'),
+    ({'age': -0.5}, 'in the future'),
+    ({'backwards': True}, 'time must not go backwards'),
+]
+
+
+def test_bad_input_is_dropped_with_an_error_naming_the_cause(
+        probe: Probe, graph_env: dict, profile_path: str) -> None:
+    accel = probe.subscribe(topics.ACCEL_REF, AccelStamped, DEEP)
+    tilt = probe.subscribe(topics.TILT, Vector3Stamped, DEEP)
+    probe.subscribe(topics.DIAGNOSTICS, DiagnosticArray, DEEP)
+    odom = probe.publisher(topics.ODOM, Odometry)
+    probe.node.create_timer(0.02, lambda: publish_odom(odom, probe))
+    imu = probe.publisher(topics.VEHICLE_IMU, Imu)
+    mca = start('mca', profile_path, graph_env)
+    bad_stamps = []
+    try:
+        assert probe.wait_for(lambda: imu.get_subscription_count() > 0, 30.0)
+        assert probe.wait_for(lambda: statuses(probe, 'mca'), 30.0)
+
+        def good() -> float:
+            t = probe.now()
+            imu.publish(imu_msg(t, 1.0, -1.0, 0.1))
+            return t
+
+        t = good()
+        assert probe.wait_for(lambda: any(stamp_seconds(m.header.stamp) == t for m in accel),
+                              20.0)
+        for fields, text in BAD_INPUTS:
+            last = good()
+            time.sleep(0.05)
+            stamp = probe.now() - fields.get('age', 0.0)
+            if fields.get('backwards'):
+                stamp = last - 0.01
+            values = {k: v for k, v in fields.items() if k in ('a_x', 'a_y', 'yaw_rate')}
+            imu.publish(imu_msg(stamp, **values))
+            bad_stamps.append(stamp)
+            found = wait_status(probe, 'mca', ERROR, text)
+            seen = [s.message for s in statuses(probe, 'mca')]
+            assert found, f'no ERROR naming {text!r}: {seen}'
+            assert 'sample dropped' in found[0].message
+            after = good()                               # and the chain goes on
+            assert probe.wait_for(lambda t=after: any(stamp_seconds(m.header.stamp) == t
+                                                      for m in accel), 20.0)
+    finally:
+        assert mca.stop() == 0
+    published = [stamp_seconds(m.header.stamp) for m in accel]
+    assert not set(published) & {stamp_seconds(seconds_stamp(s)) for s in bad_stamps}
+    values = [v for m in accel for v in (m.accel.linear.x, m.accel.linear.y, m.accel.angular.z)]
+    values += [v for m in tilt for v in (m.vector.x, m.vector.y)]
+    assert values and all(math.isfinite(v) for v in values)
+    dropped = [s for s in statuses(probe, 'mca') if any(
+        kv.key == 'dropped_inputs' and kv.value == str(len(BAD_INPUTS)) for kv in s.values)]
+    assert dropped
+
+
+def test_missing_odom_is_an_error_except_in_bypass(probe: Probe, graph_env: dict,
+                                                   profile_path: str) -> None:
+    accel = probe.subscribe(topics.ACCEL_REF, AccelStamped, DEEP)
+    probe.subscribe(topics.DIAGNOSTICS, DiagnosticArray, DEEP)
+    imu = probe.publisher(topics.VEHICLE_IMU, Imu)
+    probe.node.create_timer(0.01, lambda: imu.publish(imu_msg(probe.now(), 2.0, 1.0)))
+    mca = start('mca', profile_path, graph_env)
+    try:
+        assert wait_status(probe, 'mca', ERROR, 'no /wmds/odom received'), 'no odom ERROR'
+        odom = probe.publisher(topics.ODOM, Odometry)
+        timer = probe.node.create_timer(0.02, lambda: publish_odom(odom, probe))
+        assert probe.wait_for(lambda: 'odom' not in statuses(probe, 'mca')[-1].message, 20.0)
+        probe.node.destroy_timer(timer)                  # odom stops: ERROR again
+        assert wait_status(probe, 'mca', ERROR, '/wmds/odom older than 100 ms (odom_timeout)')
+    finally:
+        assert mca.stop() == 0
+    time.sleep(0.5)                                      # the last statuses of that process
+    probe.received[topics.DIAGNOSTICS].clear()
+    accel.clear()
+    mca = start('mca', profile_path, graph_env, bypass=True, scaling=0.5)
+    try:
+        assert probe.wait_for(lambda: len(accel) > 100, 30.0)
+        seen = {s.message for s in statuses(probe, 'mca')}
+        assert not [m for m in seen if 'odom' in m], f'bypass needs no odom: {seen}'
+        last = list(accel)[-1].accel
+        assert (last.linear.x, last.linear.y) == pytest.approx((1.0, 0.5))
+    finally:
+        assert mca.stop() == 0
+
+
+def wait_exit(proc: NodeProcess, timeout: float = 30.0) -> int:
+    assert proc.proc is not None
+    code = proc.proc.wait(timeout)
+    proc.stop()
+    return code
+
+
+@pytest.mark.parametrize('overrides, words', [
+    ({'lp_time_constant': 5.0}, ['lp_time_constant', '(5 s)²', 'stability condition [4]']),
+    ({'lp_damping': -1.0}, ['lp_damping = -1.0', 'must be >= 0.01']),
+    ({'tilt_convention': 'sae'}, ['tilt_convention', 'sae', 'must be one of']),
+])
+def test_mca_refuses_a_bad_parameter_set_with_exit_code_2(graph_env: dict, profile_path: str,
+                                                          overrides: dict, words: list) -> None:
+    proc = start('mca', profile_path, graph_env, **overrides)
+    assert wait_exit(proc) == 2
+    text = proc.output()
+    assert 'configuration refused' in text and all(w in text for w in words), text
+    assert 'Traceback' not in text
+
+
+def test_mca_without_profile_names_the_missing_parameters(graph_env: dict) -> None:
+    proc = NodeProcess('wmds_mca', 'mca', [], env=graph_env).start()
+    assert wait_exit(proc) == 2
+    assert 'lp_damping is not set' in proc.output()
+
+
+def test_vehicle_input_refuses_a_bad_log_naming_the_line(graph_env: dict, profile_path: str,
+                                                         tmp_path: Path) -> None:
+    log = tmp_path / 'drive.csv'
+    log.write_text('t,a_x,a_y,yaw_rate\n0.0,0,0,0\n0.01,0,nan,0\n')
+    proc = start('vehicle_input', profile_path, graph_env, maneuver=f'csv:{log}')
+    assert wait_exit(proc) == 2
+    assert f'{log} line 3: a_y = nan, must be finite' in proc.output()
+    proc = start('vehicle_input', profile_path, graph_env, maneuver='t_crossing')
+    assert wait_exit(proc) == 2
+    assert "maneuver = 't_crossing', must be one of" in proc.output()
+
+
+def test_vehicle_input_zeros_start_service_and_done(probe: Probe, graph_env: dict,
+                                                    profile_path: str, tmp_path: Path) -> None:
+    log = tmp_path / 'drive.csv'
+    log.write_text('t,a_x,a_y,yaw_rate\n' + ''.join(
+        f'{k * 0.01},{1.5},{-0.5},{0.1}\n' for k in range(50)))
+    imu = probe.subscribe(topics.VEHICLE_IMU, Imu, DEEP)
+    done = probe.subscribe(topics.VEHICLE_DONE, Bool, topics.LATCHED_QOS)
+    proc = start('vehicle_input', profile_path, graph_env, maneuver=f'csv:{log}',
+                 autostart=False, rate=100.0)
+    try:
+        assert probe.wait_for(lambda: len(imu) > 30, 30.0)
+        assert all(m.linear_acceleration.x == 0.0 for m in list(imu))   # standing: zeros
+        assert probe.wait_for(lambda: list(done) and not list(done)[-1].data, 10.0)
+        reply = probe.call(Trigger, '/vehicle_input/start')
+        assert reply.success and '50 samples' in reply.message
+        assert probe.wait_for(lambda: list(done)[-1].data, 20.0)
+        n = len(imu)
+        assert probe.wait_for(lambda: len(imu) > n + 20, 10.0)           # zeros after the end
+    finally:
+        assert proc.stop() == 0
+    msgs = list(imu)
+    played = [m for m in msgs if m.linear_acceleration.x == 1.5]
+    assert len(played) == 50
+    assert all(m.angular_velocity.z == pytest.approx(0.1) for m in played)
+    assert msgs[-1].linear_acceleration.x == 0.0
+    assert all(m.orientation_covariance[0] == -1.0 and m.header.frame_id == 'vehicle'
+               for m in msgs)
+    stamps = [stamp_seconds(m.header.stamp) for m in msgs]
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+@pytest.mark.parametrize('exe', ['vehicle_input', 'mca'])
+def test_clean_exit_on_signals(graph_env: dict, profile_path: str, exe: str, sig: int) -> None:
+    proc = start(exe, profile_path, graph_env)
+    assert proc.wait_for_output(f'{exe} ready', 30.0), proc.output()
+    time.sleep(0.3)
+    assert proc.stop(sig=sig) == 0
+    assert 'Traceback' not in proc.output()

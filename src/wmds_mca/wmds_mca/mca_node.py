@@ -1,0 +1,221 @@
+"""The ``mca`` node: the ideal motion cueing algorithm between /vehicle/imu and the base.
+
+A thin ROS shell around :class:`wmds_mca.core.mca.Mca` (method.md §2).
+Event-driven: every accepted /vehicle/imu sample is one MCA step of the nominal
+length 1 / ``input_rate`` and one /mca/accel_ref and /mca/tilt, both carrying the
+input's stamp. The washout takes the latest /wmds/odom (pose in `E`, twist in
+`base_link`).
+
+Parameters (:data:`~wmds_mca.core.mca.MCA_NODE_SPECS`, all read-only)
+    scaling, yaw_scaling, lp_damping, lp_time_constant (s), tau_v (s), tau_d (s),
+    stability_margin_c, tilt_rate_limit (rad/s), tilt_max_accel (m/s²), bypass,
+    tilt_accel_limiter, tilt_accel_limit (rad/s²), tilt_convention, input_rate
+    (Hz); input checks input_max_age (s), input_accel_max (m/s²),
+    input_yaw_rate_max (rad/s), odom_timeout (s). Missing or out-of-range values
+    and a washout that breaks the stability condition [4] are refused at start-up
+    (exit code 2, the message names the parameter, its value and the rule).
+Subscriptions
+    /vehicle/imu (sensor_msgs/Imu): the motion cue input, the working loop.
+    /wmds/odom (nav_msgs/Odometry): measured base state for the washout.
+Publications
+    /mca/accel_ref (geometry_msgs/AccelStamped, ``base_link``): linear x, y =
+    a_DS,ref [m/s²], angular z = ψ̈_DS,ref [rad/s²].
+    /mca/tilt (geometry_msgs/Vector3Stamped, ``base_link``): x = roll, y = pitch
+    [rad] (``tilt_convention``), z = 0.
+    /wmds/heartbeat, /diagnostics: ERROR when a sample is dropped (non-finite,
+    implausible, stale, future or out-of-order stamp: the cause is named), when
+    /wmds/odom is missing or older than ``odom_timeout`` (the washout cannot
+    work; not in bypass) or not finite; WARN while the tilt saturates or the
+    input rate differs from ``input_rate`` by more than 25 %; counters
+    (samples, dropped_inputs, rate_limited, saturated,
+    tilt_rate_violations_per_min).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from geometry_msgs.msg import AccelStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+from wmds_common.msgs import quaternion_yaw, stamp_seconds
+from wmds_common.node import run_node, WmdsNode
+import wmds_common.topics as topics
+
+from .core.mca import BaseState, input_problem, Mca, MCA_NODE_SPECS, McaParams, PerceptionMonitor
+
+__all__ = ['McaNode', 'main']
+
+#: Samples over which the input rate is measured.
+RATE_WINDOW = 200
+#: A repeated drop of the same kind is logged at most once per this interval [s].
+LOG_INTERVAL = 1.0
+
+_DROP_RULES = ('must be finite', 'must be within', 'old', 'future', 'backwards')
+
+
+def _drop_kind(problem: str) -> str:
+    """The kind of an input problem (the field and the rule), for log throttling."""
+    field = problem.split(' = ')[0] if ' = ' in problem else ' '.join(problem.split()[:2])
+    return field + '|' + next((rule for rule in _DROP_RULES if rule in problem), problem)
+
+
+class McaNode(WmdsNode):
+    """Motion cueing of the WMDS; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('mca', MCA_NODE_SPECS, **kwargs)
+        self.mca_params = McaParams.from_params(
+            self.params, source='the parameter file (--params-file)')
+        self.mca = Mca(self.mca_params)
+        self.monitor = PerceptionMonitor(self.mca_params.dt)
+        p = self.params
+        self._max_age = float(p['input_max_age'])
+        self._accel_max = float(p['input_accel_max'])
+        self._yaw_rate_max = float(p['input_yaw_rate_max'])
+        self._odom_timeout = float(p['odom_timeout'])
+        self._bypass = self.mca_params.bypass
+        self._base: BaseState | None = None
+        self._odom_rx_ns: int | None = None
+        self._last_stamp: float | None = None
+        self._stamps: list[float] = []
+        self._drop = ('', '', 0)    # kind, message, time raised [ns]
+        self._count = {'samples': 0, 'dropped_inputs': 0, 'rate_limited': 0, 'saturated': 0}
+        self._accel = AccelStamped()
+        self._accel.header.frame_id = topics.FRAME_BASE
+        self._tilt = Vector3Stamped()
+        self._tilt.header.frame_id = topics.FRAME_BASE
+        self._accel_pub = self.create_publisher(AccelStamped, topics.ACCEL_REF,
+                                                topics.STREAM_QOS)
+        self._tilt_pub = self.create_publisher(Vector3Stamped, topics.TILT, topics.STREAM_QOS)
+        self.create_subscription(Imu, topics.VEHICLE_IMU, self._on_imu, topics.STREAM_QOS)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.STREAM_QOS)
+        for key, value in self._count.items():
+            self.health.set_value(key, value)
+        self.health.set_value('bypass', str(self._bypass).lower())
+        mp = self.mca_params
+        self.get_logger().info(
+            'mca ready: ' + ('BYPASS (no tilt, no washout), ' if self._bypass else '')
+            + f'scaling {mp.scaling:g}, d {mp.lp_damping:g}, T {mp.lp_time_constant:g} s, '
+            f'tau_v {mp.tau_v:g} s, tau_d {mp.tau_d:g} s, c {mp.stability_margin_c:g}, '
+            f'tilt rate {mp.tilt_rate_limit:g} rad/s, tilt max {mp.tilt_max_accel:g} m/s², '
+            f'step {mp.dt * 1e3:g} ms, odom_timeout {self._odom_timeout * 1e3:g} ms')
+
+    # --- inputs -------------------------------------------------------------------------
+    def _on_odom(self, msg: Odometry) -> None:
+        pose, twist = msg.pose.pose, msg.twist.twist
+        yaw = quaternion_yaw(pose.orientation)
+        values = (pose.position.x, pose.position.y, yaw, twist.linear.x, twist.linear.y)
+        if not all(math.isfinite(v) for v in values):
+            self.health.fault('bad_odom', f'/wmds/odom not finite (x, y, yaw, vx, vy = '
+                              f'{values}): sample ignored')
+            return
+        self.health.clear('bad_odom')
+        self._base = BaseState(*values)
+        self._odom_rx_ns = self.get_clock().now().nanoseconds
+
+    def _check_odom(self, now_ns: int) -> None:
+        if self._odom_rx_ns is None:
+            self.health.fault('odom_stale', 'no /wmds/odom received: the washout cannot work '
+                              '(no washout until it arrives)')
+            return
+        age = (now_ns - self._odom_rx_ns) * 1e-9
+        if age > self._odom_timeout:
+            self.health.set_value('odom_age_ms', f'{age * 1e3:.0f}')
+            self.health.fault('odom_stale', f'/wmds/odom older than {self._odom_timeout * 1e3:g}'
+                              ' ms (odom_timeout): the washout cannot work (holding the last '
+                              'base state)')
+        else:
+            self.health.clear('odom_stale')
+
+    def _check_rate(self, stamp: float) -> None:
+        stamps = self._stamps
+        stamps.append(stamp)
+        if len(stamps) <= RATE_WINDOW:
+            return
+        period = (stamps[-1] - stamps[0]) / RATE_WINDOW
+        stamps.clear()
+        stamps.append(stamp)
+        nominal = self.mca_params.dt
+        if abs(period - nominal) > 0.25 * nominal:
+            self.health.warn('input_rate', f'/vehicle/imu arrives every {period * 1e3:.2f} ms, '
+                             f'the low-pass is discretised for {nominal * 1e3:g} ms '
+                             '(input_rate): the cue is filtered at the wrong time scale')
+        else:
+            self.health.clear('input_rate')
+
+    # --- the working loop ---------------------------------------------------------------
+    def _on_imu(self, msg: Imu) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        stamp = stamp_seconds(msg.header.stamp)
+        a_x = msg.linear_acceleration.x
+        a_y = msg.linear_acceleration.y
+        yaw_rate = msg.angular_velocity.z
+        problem = input_problem(a_x, a_y, yaw_rate, stamp, now_ns * 1e-9, self._last_stamp,
+                                self._max_age, self._accel_max, self._yaw_rate_max)
+        self.health.beat()
+        if problem:
+            self._count['dropped_inputs'] += 1
+            self.health.set_value('dropped_inputs', self._count['dropped_inputs'])
+            kind, message, raised = self._drop
+            if kind != _drop_kind(problem) or now_ns - raised > LOG_INTERVAL * 1e9:
+                message = problem + ': sample dropped'
+                self._drop = (_drop_kind(problem), message, now_ns)
+            self.health.fault('bad_input', message)   # the same message: no new log line
+            return
+        self.health.clear('bad_input')
+        self._last_stamp = stamp
+        self._check_rate(stamp)
+        if not self._bypass:
+            self._check_odom(now_ns)
+        out = self.mca.step(a_x, a_y, yaw_rate, None if self._bypass else self._base)
+        values = (out.accel_x, out.accel_y, out.yaw_accel, out.roll, out.pitch)
+        if not all(math.isfinite(v) for v in values):
+            self._count['dropped_inputs'] += 1
+            self.health.fault('bad_output', f'MCA output not finite {values} (input '
+                              f'{a_x}, {a_y}, {yaw_rate}; base {self._base}): not published, '
+                              'MCA reset')
+            self.mca.reset()
+            return
+        accel = self._accel
+        accel.header.stamp = msg.header.stamp
+        accel.accel.linear.x = out.accel_x
+        accel.accel.linear.y = out.accel_y
+        accel.accel.angular.z = out.yaw_accel
+        self._accel_pub.publish(accel)
+        tilt = self._tilt
+        tilt.header.stamp = msg.header.stamp
+        tilt.vector.x = out.roll
+        tilt.vector.y = out.pitch
+        self._tilt_pub.publish(tilt)
+        self._account(out.rate_limited, out.saturated, out.tilt_x, out.tilt_y)
+
+    def _account(self, rate_limited: bool, saturated: bool, tilt_x: float, tilt_y: float
+                 ) -> None:
+        count = self._count
+        count['samples'] += 1
+        count['rate_limited'] += rate_limited
+        count['saturated'] += saturated
+        if saturated:
+            self.health.warn('tilt_saturated', f'tilt share at its limit tilt_max_accel = '
+                             f'{self.mca_params.tilt_max_accel:g} m/s²: the wheels take the rest')
+        else:
+            self.health.clear('tilt_saturated')
+        self.monitor.update(tilt_x, tilt_y)
+        if count['samples'] % 50 == 0:
+            for key in ('samples', 'rate_limited', 'saturated'):
+                self.health.set_value(key, count[key])
+            result = self.monitor.result()
+            self.health.set_value('tilt_rate_violations', result.events)
+            self.health.set_value('tilt_rate_violations_per_min', f'{result.per_minute:.2f}')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run wmds_mca mca``."""
+    sys.exit(run_node(McaNode, args, name='mca'))
+
+
+if __name__ == '__main__':
+    main()

@@ -161,10 +161,10 @@ class CanBridgeNode(WmdsNode):
         self.controller.command(cmd, t, max(age, 0.0))
         if age > self.params['cmd_timeout']:
             self._stale_cmds += 1
-            self.health.fault('cmd_stale', f'wheel_cmd stamp is {age * 1e3:.1f} ms old, must '
-                                           f'be <= cmd_timeout '
-                                           f'{self.params["cmd_timeout"] * 1e3:g} ms: '
-                                           f'zero torque')
+            self.health.set_value('last_stale_cmd_age_ms', f'{age * 1e3:.1f}')
+            self.health.fault('cmd_stale', f'wheel_cmd stamp older than cmd_timeout '
+                                           f'{self.params["cmd_timeout"] * 1e3:g} ms on '
+                                           f'arrival: zero torque')
         if self.controller.sends_on_command:
             self.link.send(self.controller.setpoints(t, self._snapshot()), stamp)
         self.health.beat()
@@ -189,10 +189,10 @@ class CanBridgeNode(WmdsNode):
             return
         if c.phase == Phase.ENABLED or c.has_command:
             age = c.command_age(t)
-            what = 'no wheel_cmd yet' if not math.isfinite(age) else (
-                f'last wheel_cmd is {age * 1e3:.0f} ms old')
-            self.health.fault('cmd_stale', f'{what}, must be <= cmd_timeout '
-                                           f'{self.params["cmd_timeout"] * 1e3:g} ms: '
+            what = 'no wheel_cmd yet' if not math.isfinite(age) else 'wheel_cmd stream stale'
+            self.health.set_value('cmd_age_ms', f'{age * 1e3:.0f}')
+            self.health.fault('cmd_stale', f'{what}: last one older than cmd_timeout '
+                                           f'{self.params["cmd_timeout"] * 1e3:g} ms, '
                                            f'zero torque')
 
     def _publish_status(self) -> None:

@@ -1,4 +1,4 @@
-"""A test-side stand-in for the six inverters, answering as bamocar.md says.
+"""Test support: a stand-in for the six inverters, answering as bamocar.md says.
 
 Used by the bridge's tests where the plant (wmds_sim) is not started: it opens
 its own python-can bus, records every frame the bridge sends (with its receive
@@ -16,6 +16,7 @@ from typing import Any
 
 import can
 from wmds_common.canbus import open_bus
+
 from wmds_drive_can.core import bamocar
 from wmds_drive_can.core.bamocar import Reg
 
@@ -34,6 +35,7 @@ class Device:
     frames: list[tuple[float, bytes]] = field(default_factory=list)
 
     def value(self, reg: int) -> int:
+        """The value this device answers for ``reg``."""
         if reg == Reg.STATUS:
             return (1 if self.enabled else 0) | (0 if self.errors else 1 << 4) | 1 << 14
         if reg == Reg.ERRORS:
@@ -123,6 +125,7 @@ class Responder:
             return list(self.devices[index].frames)
 
     def close(self) -> None:
+        """Stop the thread and the bus."""
         self._stop.set()
         self._thread.join(2.0)
         self.bus.shutdown()

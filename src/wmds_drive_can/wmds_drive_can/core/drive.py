@@ -417,8 +417,15 @@ class Phase(enum.Enum):
 
 
 class EnableStep(enum.Enum):
-    """The enable sequence of bamocar.md, in order."""
+    """The enable sequence of bamocar.md, in order.
 
+    ``PRE_LOCK`` and ``PRE_CLEAR`` run only when error bits are latched at the
+    start: a latched error (a CAN time-out, say) takes BTB ready away, so the read
+    of 0xE2 could never succeed before the errors are cleared (locked first).
+    """
+
+    PRE_LOCK = 'lock before clearing latched errors (51 04 00)'
+    PRE_CLEAR = 'clear latched errors (8E 00 00)'
     READ_BTB = 'read BTB ready (0xE2)'
     LOCK = 'lock (51 04 00)'
     READ_RUN = 'read RUN input (0xE8)'
@@ -483,6 +490,7 @@ class DriveController:
         self._poll_next = t + cfg['poll_period']
         self._poll_index = 0
         self.failure = ''       # why the last enable failed ('' while none)
+        self._feedback: Sequence[Feedback] = ()
         self.events: list[str] = []
 
     # frames --------------------------------------------------------------------------
@@ -628,6 +636,7 @@ class DriveController:
                 self.phase = Phase.LOCKED
                 self._log('disabled: torque 0, locked')
             return frames
+        self._feedback = feedback
         if self.phase == Phase.LOCKED:
             if not stop and t >= self._retry_after:
                 self._begin_enable(t)
@@ -654,7 +663,8 @@ class DriveController:
 
     def _begin_enable(self, t: float) -> None:
         self.phase = Phase.ENABLING
-        self.step = EnableStep.READ_BTB
+        latched = any((fb.get(Reg.ERRORS) or 0) & 0xFFFF for fb in self._feedback)
+        self.step = EnableStep.PRE_LOCK if latched else EnableStep.READ_BTB
         self._step_issued = -math.inf
         self._step_tries = 0
         self._log('enable sequence started')
@@ -703,9 +713,9 @@ class DriveController:
             self._next_step()
             return []
         self._last_write = t
-        if step == EnableStep.LOCK:
+        if step in (EnableStep.LOCK, EnableStep.PRE_LOCK):
             data = bamocar.encode_command(Reg.MODE, bamocar.MODE_LOCK)
-        elif step == EnableStep.CLEAR_ERRORS:
+        elif step in (EnableStep.CLEAR_ERRORS, EnableStep.PRE_CLEAR):
             data = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
         elif step == EnableStep.SET_TIMEOUT:
             data = bamocar.encode_command(Reg.CAN_TIMEOUT, self.inv.can_timeout_ms)
@@ -813,11 +823,12 @@ def assess(feedback: Sequence[Feedback], controller: DriveController, t: float
         if not math.isfinite(fb.last_reply):
             if t - controller.t_start > cfg['startup_grace']:
                 problems.append((LEVEL_ERROR, f'{inv.role} (0x{inv.tx_id:03X}) never replied '
-                                              f'in {t - controller.t_start:.2f} s'))
+                                              f'within startup_grace '
+                                              f'{cfg["startup_grace"]:g} s'))
             else:
                 problems.append((LEVEL_WARN, f'{inv.role}: waiting for the first reply'))
         elif age > cfg['reply_timeout']:
-            problems.append((LEVEL_ERROR, f'{inv.role} silent for {age * 1e3:.0f} ms > '
+            problems.append((LEVEL_ERROR, f'{inv.role} silent: no reply for longer than '
                                           f'reply_timeout {cfg["reply_timeout"] * 1e3:.0f} ms'))
         if errors:
             problems.append((LEVEL_ERROR, f'{inv.role} error bits (0x8F): '

@@ -19,7 +19,7 @@ export MPLBACKEND := Agg
 
 PYTEST_ARGS ?=
 
-.PHONY: setup net test demo bench lint clean help
+.PHONY: setup net test test-vcan demo bench lint clean help
 
 help:
 	@echo "make demo   set up, run a T-junction session on the simulated plant, write a report"
@@ -45,8 +45,14 @@ net:
 	  ip route replace 239.74.0.0/16 dev lo 2>/dev/null || echo "warning: could not route 239.74.0.0/16 to lo"; \
 	else echo "note: not root, the simulated CAN bus uses the default multicast route"; fi
 
-test: setup
+test: setup test-vcan
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# The can_bridge tests on socketcan/vcan0: here where the kernel has vcan, else in a
+# QEMU guest (the script installs qemu-system-x86, linux-image-amd64, busybox-static
+# when missing; it skips loudly only where neither vcan nor QEMU can exist).
+test-vcan: setup
+	VENV=$(VENV) bash scripts/vcan_vm_test.sh
 
 demo: setup
 	$(BIN)/wmds demo --out out/demo

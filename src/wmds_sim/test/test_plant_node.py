@@ -31,6 +31,7 @@ PROFILE = str(resolve_profile('prototype'))
 RX = [0x201, 0x202, 0x203, 0x211, 0x212, 0x213]
 TX = [0x181, 0x182, 0x183, 0x191, 0x192, 0x193]
 ENABLE = ('51 04 00', '8e 00 00', 'd0 32 00', '51 00 00')
+RELAY_TIMEOUT = 0.2  # [s] of the fresh_plant and tolerant_plant fixtures
 
 
 class Plant:
@@ -69,7 +70,12 @@ def plant() -> Iterator[Plant]:
 
 @pytest.fixture
 def fresh_plant() -> Iterator[Plant]:
-    p = Plant()
+    """A plant of its own with a relay time-out of 200 ms (``RELAY_TIMEOUT``).
+
+    The time-out's exact value is the core's test (test_relay.py); the longer one
+    keeps a stall of this test process under load from restarting a re-arm sequence.
+    """
+    p = Plant(relay_timeout_ms=RELAY_TIMEOUT * 1e3)
     try:
         yield p
     finally:
@@ -239,11 +245,11 @@ def _rearm(bus: BusClient, start: int) -> int:
 
     Starts after a pause longer than the time-out, so the module has no previous counter.
     """
-    for attempt in range(3):  # a stall > 50 ms of this test process restarts the count
-        time.sleep(0.1)
+    for attempt in range(5):  # a stall longer than the time-out restarts the count
+        time.sleep(RELAY_TIMEOUT + 0.05)
         c = start + 20 * attempt
         t = _keepalives(bus, list(range(c, c + 9)))
-        time.sleep(0.025)  # well within the 50 ms time-out: a status frame after the 9th
+        time.sleep(0.05)  # within the time-out: status frames sent after the 9th
         assert not any(d[:1] == b'\x01' for _, d in bus.since(t, 0x0F1)), (
             'the relay closed after 9 keep-alives')
         t = _keepalives(bus, [c + 9], period=0.0)
@@ -262,7 +268,7 @@ def test_relay_module_opens_on_each_fault_and_rearms_after_ten_frames(fresh_plan
     assert 25 <= n <= 75, f'{n} status frames in 1 s, expected about 50 (every 20 ms)'
     nxt = _rearm(bus, 1)
     faults = {
-        'missing keep-alive': lambda c: time.sleep(0.3),
+        'missing keep-alive': lambda c: time.sleep(RELAY_TIMEOUT + 0.2),
         'wrong counter': lambda c: bus.send(0x0F0, bytes([(c + 5) % 256, ((c + 5) % 256) ^ 0xA5])),
         'wrong check byte': lambda c: bus.send(0x0F0, bytes([c % 256, (c % 256) ^ 0x5A])),
         'open command': lambda c: bus.send(0x0F0, '00'),
@@ -296,7 +302,7 @@ def test_estop_service_opens_the_relay_and_reports_the_input(fresh_plant: Plant)
 @pytest.fixture
 def tolerant_plant() -> Iterator[Plant]:
     """A plant with a relay time-out of 200 ms: this test process may stall under load."""
-    p = Plant(relay_timeout_ms=200.0)
+    p = Plant(relay_timeout_ms=RELAY_TIMEOUT * 1e3)
     try:
         yield p
     finally:

@@ -17,6 +17,7 @@ import time
 
 import pytest
 
+BEST_EFFORT = '/test/best_effort'
 STREAMS = {  # topic: (type, rate divider)
     '/wmds/odom': ('nav_msgs/msg/Odometry', 1),
     '/wmds/imu': ('sensor_msgs/msg/Imu', 1),
@@ -36,9 +37,15 @@ def _publish(duration: float, rate: float, out: str) -> None:  # noqa: C901 - a 
 
     import rclpy
     from rclpy.duration import Duration
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool, Header
-    from wmds_common.topics import LATCHED_QOS, STREAM_QOS
+    from wmds_common.topics import LATCHED_QOS
+
+    # A deep writer history: a depth-10 writer (STREAM_QOS) overwrites samples that a
+    # CPU-starved reader has not acknowledged yet (seen here at a load of 15 on 2 cores:
+    # about 1 in 1000 lost, on the DDS level). The test is about what the recorder
+    # loses, not about the publishers' QoS.
+    reliable = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
 
     rclpy.init()
     node = rclpy.create_node('session_publisher')
@@ -51,9 +58,9 @@ def _publish(duration: float, rate: float, out: str) -> None:  # noqa: C901 - a 
     latched.publish(Bool(data=True))
     pubs = {}
     for topic, (type_name, _) in STREAMS.items():
-        qos = qos_profile_sensor_data if topic == '/test/best_effort' else STREAM_QOS
+        qos = qos_profile_sensor_data if topic == '/test/best_effort' else reliable
         pubs[topic] = node.create_publisher(cls(type_name), topic, qos)
-    pubs[MIXED] = node.create_publisher(Header, MIXED, STREAM_QOS)
+    pubs[MIXED] = node.create_publisher(Header, MIXED, reliable)
     sent = dict.fromkeys(list(pubs) + [LATE, MIXED + '#be'], 0)
 
     def wait_matched(pub: object, timeout: float = 30.0) -> None:
@@ -82,7 +89,7 @@ def _publish(duration: float, rate: float, out: str) -> None:  # noqa: C901 - a 
             pubs[MIXED].publish(Header(frame_id=f'r{sent[MIXED]}'))
             sent[MIXED] += 1
         if k == n_cycles // 3:
-            late = node.create_publisher(Header, LATE, STREAM_QOS)
+            late = node.create_publisher(Header, LATE, reliable)
         if late is not None and (sent[LATE] or late.get_subscription_count() > 0):
             late.publish(Header(frame_id=str(sent[LATE])))
             sent[LATE] += 1
@@ -150,8 +157,12 @@ def test_a_60_s_session_at_200_hz_is_recorded_completely(profile_path, graph_env
         expected.pop(MIXED + '#be')
         expected[LATCHED] = 1
         # Wait until the recorder has written everything it was sent.
+        # Best effort may lose samples (DDS drops them for a starved reader).
+        least = {t: (n * 99 // 100 if t == BEST_EFFORT else n) for t, n in expected.items()}
+        least[MIXED] = sent[MIXED] + (expected[MIXED] - sent[MIXED]) * 99 // 100
         done = probe.wait_for(lambda: all(
-            _recorder_counts(probe).get(t, -1) >= n for t, n in expected.items()), 30.0)
+            _recorder_counts(probe).get(t, -1) >= n for t, n in least.items()), 30.0)
+        time.sleep(2.0)  # a best-effort straggler
         print('recorder counts', _recorder_counts(probe))
         assert done, (expected, _recorder_counts(probe))
     finally:
@@ -166,13 +177,20 @@ def test_a_60_s_session_at_200_hz_is_recorded_completely(profile_path, graph_env
     for topic, (type_name, _) in STREAMS.items():
         got = by_topic[topic]
         assert {m.type_name for m in got} == {type_name}
-        frames = [getattr(m.decoded, 'header', m.decoded).frame_id for m in got]
-        assert frames == [str(i) for i in range(sent[topic])], topic
+        frames = [int(getattr(m.decoded, 'header', m.decoded).frame_id) for m in got]
+        if topic == BEST_EFFORT:  # in order, no duplicates, at most 1 % lost
+            assert frames == sorted(set(frames)) and len(frames) >= sent[topic] * 0.99
+            assert set(frames) <= set(range(sent[topic]))
+            continue
+        missing = sorted(set(range(sent[topic])) - set(frames))
+        assert frames == list(range(sent[topic])), (topic, len(frames), sent[topic],
+                                                    missing[:10])
     assert [m.decoded.frame_id for m in by_topic[LATE]] == [str(i) for i in range(sent[LATE])]
     mixed = [m.decoded.frame_id for m in by_topic[MIXED]]
     assert [f for f in mixed if f[0] == 'r'] == [f'r{i}' for i in range(sent[MIXED])]
-    assert sorted(f for f in mixed if f[0] == 'b') == sorted(
-        f'b{i}' for i in range(expected[MIXED] - sent[MIXED]))
+    be = sorted(int(f[1:]) for f in mixed if f[0] == 'b')  # best effort: at most 1 % lost
+    assert be == sorted(set(be)) and set(be) <= set(range(expected[MIXED] - sent[MIXED]))
+    assert len(be) >= (expected[MIXED] - sent[MIXED]) * 0.99
     assert [m.decoded.data for m in by_topic[LATCHED]] == [True]
     assert {m.type_name for m in by_topic['/wmds/heartbeat']} == {'std_msgs/msg/Header'}
     assert {m.type_name for m in by_topic['/diagnostics']} == {

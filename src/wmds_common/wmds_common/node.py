@@ -142,6 +142,7 @@ class Health:
         self._heartbeat_period = heartbeat_period
         self._last_beat = -math.inf
         self._conditions: dict[str, tuple[int, str, float]] = {}
+        self._logged: dict[str, float] = {}
         self._values: dict[str, str] = {}
         self._heartbeat = Header(frame_id=self._name)
         self._hb_pub = node.create_publisher(Header, HEARTBEAT, STREAM_QOS)
@@ -159,8 +160,16 @@ class Health:
 
     def _raise(self, key: str, level: int, message: str) -> None:
         old = self._conditions.get(key)
-        self._conditions[key] = (level, message, time.monotonic())
-        if old is None or old[0] != level or old[1] != message:
+        now = time.monotonic()
+        self._conditions[key] = (level, message, now)
+        # A new condition or a new level is logged and published at once. A new text
+        # of an active condition (messages carry live values: "silent for 272 ms")
+        # only once per hold time: logging it every cycle costs milliseconds per call
+        # (rclpy inspects the caller) and floods /rosout and /diagnostics, which under
+        # load makes every node later still. The regular status carries the text.
+        if (old is None or old[0] != level
+                or (old[1] != message and now - self._logged.get(key, -math.inf) >= self._hold)):
+            self._logged[key] = now
             log = self._node.get_logger()
             # Two call sites: rclpy refuses one call site logging at two severities
             # ('Logger severity cannot be changed between calls'), which a condition

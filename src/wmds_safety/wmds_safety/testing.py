@@ -224,6 +224,8 @@ class GraphFeeder:
         self._drive_pub = probe.publisher(DRIVE_STATUS, DiagnosticArray)
         self._diag_pub = probe.publisher(DIAGNOSTICS, DiagnosticArray)
         self.odom_log: list[tuple[float, float, float]] = []
+        #: Monotonic time of the last heartbeat published per name [s].
+        self.last_beat: dict[str, float] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='graph-feeder', daemon=True)
@@ -254,6 +256,7 @@ class GraphFeeder:
                     self._hb_pub.publish(Header(frame_id=name,
                                                 stamp=old if name in self.stale_stamp
                                                 else stamp))
+                    self.last_beat[name] = time.monotonic()
                 if self.odom_on:
                     msg = Odometry()
                     msg.header.stamp = stamp

@@ -197,3 +197,19 @@ def test_vectorised_sequence_equals_steps_and_rate_limit() -> None:
     assert np.max(np.abs(np.diff(limited.angle, axis=0))) <= 0.1 + 1e-12
     assert limited.limited.any()
     assert np.all(np.abs(limited.wanted[limited.limited]) > 0.1)
+
+
+def test_runs_of_rolling_rows_equal_the_step_by_step_sequence() -> None:
+    rng = np.random.default_rng(8)
+    n = 600
+    speed = np.abs(np.cumsum(rng.normal(0, 0.03, (n, 3)), axis=0))  # creeps around zero
+    travel = np.cumsum(rng.normal(0, 0.2, (n, 3)), axis=0)
+    hub = np.stack([speed * np.cos(travel), speed * np.sin(travel)], axis=-1)
+    force = rng.normal(0, 60, (n, 3, 2))
+    tg = steer_targets(hub, force, C_ALPHA, 0.05, 50.0, 0.05)
+    assert tg.rolling.all(axis=1).any() and not tg.rolling.all()
+    for limit in (math.inf, 0.3):
+        fast = steer_sequence(tg, np.zeros(3), limit)
+        slow = steer_sequence(tg, np.zeros(3), limit, vectorise=False)
+        np.testing.assert_allclose(fast.angle, slow.angle, atol=1e-9)
+        assert (fast.limited == slow.limited).all()

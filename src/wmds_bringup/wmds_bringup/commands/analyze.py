@@ -115,6 +115,9 @@ class Analysis:
         Figures of the table that have no cli.md key (plateau, limit counts).
     elapsed : float
         Wall-clock time of the computation (generation to figures) [s].
+    cpu : float
+        CPU time of this process for the same span [s] (on a shared machine the
+        fairer measure of the code's speed).
     """
 
     maneuver: str
@@ -139,6 +142,7 @@ class Analysis:
     figures: dict[str, float] = field(default_factory=dict)
     extra: dict[str, float] = field(default_factory=dict)
     elapsed: float = 0.0
+    cpu: float = 0.0
 
 
 def _progress(enabled: bool, text: str) -> None:
@@ -192,6 +196,7 @@ def run_analysis(maneuver: str, profile: str = 'prototype', scaling: float | Non
         raise AnalysisError(f'profile {prof.name}: {exc}') from exc
 
     start = time.perf_counter()
+    start_cpu = time.process_time()
     try:
         series = generate(maneuver, rate_hz=1.0 / dt, seed=seed)
     except (ManeuverError, ValueError) as exc:
@@ -234,42 +239,39 @@ def run_analysis(maneuver: str, profile: str = 'prototype', scaling: float | Non
         yaw_accel_v = np.zeros(n)
         yaw_accel_v[:m] = series.yaw_accel[:m]
 
-    # MCA with the ideal base in the loop.
+    # MCA with the ideal base in the loop (plain floats and lists: the loop is the
+    # analysis' hot spot, numpy element access would dominate it).
     mca = Mca(mca_params)
-    pos = np.empty((n, 2))
-    vel_e = np.empty((n, 2))
-    vel = np.empty((n, 2))
-    yaw = np.empty(n)
-    yaw_rate = np.empty(n)
-    ref = np.empty((n, 3))
-    tilt = np.empty((n, 2))
+    rows: list[tuple[float, ...]] = []
+    append = rows.append
     x = y = psi = r = vxe = vye = 0.0
     half_dt2 = 0.5 * dt * dt
     ax_l, ay_l, yr_l = a_x.tolist(), a_y.tolist(), yaw_rate_v.tolist()
     ya_l = None if yaw_accel_v is None else yaw_accel_v.tolist()
     report_every = max(1, n // 50)
+    cos, sin = math.cos, math.sin
     for k in range(n):
-        c, s = math.cos(psi), math.sin(psi)
+        c, s = cos(psi), sin(psi)
         vx, vy = c * vxe + s * vye, -s * vxe + c * vye
-        pos[k] = x, y
-        vel_e[k] = vxe, vye
-        vel[k] = vx, vy
-        yaw[k] = psi
-        yaw_rate[k] = r
         out = mca.step(ax_l[k], ay_l[k], yr_l[k], BaseState(x, y, psi, vx, vy),
                        None if ya_l is None else ya_l[k])
-        ref[k] = out.accel_x, out.accel_y, out.yaw_accel
-        tilt[k] = out.tilt_x, out.tilt_y
+        q = out.yaw_accel
+        append((x, y, vxe, vye, vx, vy, psi, r, out.accel_x, out.accel_y, q, out.tilt_x,
+                out.tilt_y))
         aex = c * out.accel_x - s * out.accel_y
         aey = s * out.accel_x + c * out.accel_y
         x += vxe * dt + aex * half_dt2
         y += vye * dt + aey * half_dt2
         vxe += aex * dt
         vye += aey * dt
-        psi += r * dt + out.yaw_accel * half_dt2
-        r += out.yaw_accel * dt
+        psi += r * dt + q * half_dt2
+        r += q * dt
         if progress and k % report_every == 0:
             _progress(True, f'wmds analyze: MCA {100 * k // n} %')
+    table = np.array(rows, dtype=np.float64).reshape(n, 13)
+    pos, vel_e, vel = table[:, 0:2], table[:, 2:4], table[:, 4:6]
+    yaw, yaw_rate = table[:, 6], table[:, 7]
+    ref, tilt = table[:, 8:11], table[:, 11:13]
     _progress(progress, 'wmds analyze: motion control and power')
 
     plan = plan_drive(ref, vel, yaw_rate, dt, vehicle, config)
@@ -305,18 +307,21 @@ def run_analysis(maneuver: str, profile: str = 'prototype', scaling: float | Non
                                                                   axis=1))),
     }
     elapsed = time.perf_counter() - start
+    cpu = time.process_time() - start_cpu
     _progress(progress, '')
     if progress:
         sys.stderr.write('\r')
     figures = metrics.finite_figures(figures)
     figures['offline_speed_x_realtime'] = n * dt / elapsed if elapsed > 0 else math.inf
+    if cpu > 0:
+        figures['offline_speed_x_realtime_cpu'] = n * dt / cpu
     return Analysis(maneuver=maneuver, profile=prof.name, setup=config.setup.value, dt=dt,
                     scaling=scaling, lp_damping=None if bypass else lp_damping,
                     lp_time_constant=None if bypass else lp_time_constant,
                     tuning_source=source, maneuver_end=end, t=t, position=pos,
                     velocity_e=vel_e, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, reference=ref,
                     tilt=tilt, plan=plan, power=power, figures=figures, extra=extra,
-                    elapsed=elapsed)
+                    elapsed=elapsed, cpu=cpu)
 
 
 # --- output ----------------------------------------------------------------------------
@@ -381,8 +386,10 @@ def format_table(a: Analysis) -> str:
         text = ' / '.join('-' if p is None else _fmt(p * factor) for p in parts)
         lines.append(f'  {label:<{width}}  {text:>26}  {unit}')
     lines.append('')
+    cpu_speed = a.figures.get('offline_speed_x_realtime_cpu')
     lines.append(f'computed in {a.elapsed:.2f} s: '
-                 f'{a.figures["offline_speed_x_realtime"]:.0f}x real time')
+                 f'{a.figures["offline_speed_x_realtime"]:.0f}x real time'
+                 + (f' ({a.cpu:.2f} s CPU: {cpu_speed:.0f}x)' if cpu_speed else ''))
     limited = sum(values.get(k, 0.0) for k in ('friction_limited_steps', 'wheel_lift_steps',
                                                'torque_limited_steps'))
     if limited:

@@ -309,54 +309,19 @@ def _half_turn(x: float) -> float:
     return w + math.pi if w <= -0.5 * math.pi + TIE_MARGIN else w
 
 
-def steer_sequence(targets: SteerTargets, initial: ArrayLike, max_change: ArrayLike,
-                   vectorise: bool = True) -> SteerSequence:
-    """Continuous steer commands of N steps from their targets (module notes).
-
-    δ_k = δ_k−1 + clip(wrap_π(τ_k − δ_k−1), ±max_change_k), where τ_k is the target
-    made from δ_k−1, the force and the travel directions with the targets' weights.
-    Rows where every wheel rolls (w_v = 1) do not depend on the previous angle;
-    when all rows roll and no step needs the rate limit, the sequence is computed
-    vectorised (a cumulative sum of modulo-π increments), otherwise step by step.
-
-    Parameters
-    ----------
-    targets : SteerTargets
-        Shape (N, 3) arrays.
-    initial : array_like, shape (3,)
-        Steer angles before the first step [rad].
-    max_change : array_like, shape (N,) or scalar
-        steer_rate_max·dt of each step [rad].
-    vectorise : bool
-        Allow the vectorised path (False: always step by step, for tests).
-
-    Returns
-    -------
-    SteerSequence
-    """
-    roll = np.asarray(targets.rolling_angle, dtype=np.float64)
-    n = roll.shape[0]
-    init = np.asarray(initial, dtype=np.float64)
-    limit = np.broadcast_to(np.asarray(max_change, dtype=np.float64), (n,))
-    if vectorise and bool(np.all(targets.rolling)):
-        full = np.concatenate([init[None, :], roll], axis=0)
-        steps = wrap_half_turn(np.diff(full, axis=0))
-        angle = init + np.cumsum(steps, axis=0)
-        if not np.any(np.abs(steps) > limit[:, None]):
-            return SteerSequence(angle=angle, limited=np.zeros(roll.shape, dtype=bool),
-                                 wanted=steps)
-    rl = roll.tolist()
-    fa = np.asarray(targets.force_angle).tolist()
-    wv = np.asarray(targets.travel_weight).tolist()
-    wf = np.asarray(targets.force_weight).tolist()
-    lim = limit.tolist()
-    out = np.empty((n, 3))
-    limited = np.zeros((n, 3), dtype=bool)
-    wanted = np.zeros((n, 3))
-    prev = init.tolist()
-    for k in range(n):
-        mk = lim[k]
-        rk, fk, vk, gk = rl[k], fa[k], wv[k], wf[k]
+def _sequence_loop(targets: SteerTargets, lo: int, hi: int, prev: list[float],
+                   limit: FloatArray, out: FloatArray, limited: BoolArray, wanted: FloatArray
+                   ) -> list[float]:
+    """Rows lo..hi of :func:`steer_sequence`, step by step; returns the last angles."""
+    rl = np.asarray(targets.rolling_angle)[lo:hi].tolist()
+    fa = np.asarray(targets.force_angle)[lo:hi].tolist()
+    wv = np.asarray(targets.travel_weight)[lo:hi].tolist()
+    wf = np.asarray(targets.force_weight)[lo:hi].tolist()
+    lim = limit[lo:hi].tolist()
+    for j in range(hi - lo):
+        k = lo + j
+        mk = lim[j]
+        rk, fk, vk, gk = rl[j], fa[j], wv[j], wf[j]
         for i in range(3):
             p = prev[i]
             w_t, w_f = vk[i], gk[i]
@@ -380,4 +345,62 @@ def steer_sequence(targets: SteerTargets, initial: ArrayLike, max_change: ArrayL
                 limited[k, i] = True
             prev[i] = p + step
         out[k] = prev
+    return prev
+
+
+def steer_sequence(targets: SteerTargets, initial: ArrayLike, max_change: ArrayLike,
+                   vectorise: bool = True) -> SteerSequence:
+    """Continuous steer commands of N steps from their targets (module notes).
+
+    δ_k = δ_k−1 + clip(wrap_π(τ_k − δ_k−1), ±max_change_k), where τ_k is the target
+    made from δ_k−1, the force and the travel directions with the targets' weights.
+    Rows where every wheel rolls (w_v = 1) do not depend on the previous angle: a
+    run of such rows whose steps all stay within the rate limit is computed
+    vectorised (a cumulative sum of modulo-π increments from the angle before the
+    run); every other row step by step. Both give the same angles (tested).
+
+    Parameters
+    ----------
+    targets : SteerTargets
+        Shape (N, 3) arrays.
+    initial : array_like, shape (3,)
+        Steer angles before the first step [rad].
+    max_change : array_like, shape (N,) or scalar
+        steer_rate_max·dt of each step [rad].
+    vectorise : bool
+        Allow the vectorised runs (False: always step by step, for tests).
+
+    Returns
+    -------
+    SteerSequence
+    """
+    roll = np.asarray(targets.rolling_angle, dtype=np.float64)
+    n = roll.shape[0]
+    init = np.asarray(initial, dtype=np.float64)
+    limit = np.ascontiguousarray(np.broadcast_to(np.asarray(max_change, dtype=np.float64),
+                                                 (n,)))
+    out = np.empty((n, 3))
+    limited = np.zeros((n, 3), dtype=bool)
+    wanted = np.zeros((n, 3))
+    if not vectorise:
+        _sequence_loop(targets, 0, n, init.tolist(), limit, out, limited, wanted)
+        return SteerSequence(angle=out, limited=limited, wanted=wanted)
+    rows = np.all(np.asarray(targets.rolling), axis=1)
+    edges = np.flatnonzero(np.diff(rows.astype(np.int8))) + 1
+    starts = np.concatenate([[0], edges]).astype(int).tolist()
+    ends = np.concatenate([edges, [n]]).astype(int).tolist()
+    prev = init.tolist()
+    for lo, hi in zip(starts, ends, strict=True):
+        if hi <= lo:
+            continue
+        if rows[lo]:
+            base = np.array(prev)
+            steps = wrap_half_turn(np.diff(np.concatenate([base[None, :], roll[lo:hi]]),
+                                           axis=0))
+            if not np.any(np.abs(steps) > limit[lo:hi, None]):
+                out[lo:hi] = base + np.cumsum(steps, axis=0)
+                wanted[lo:hi] = steps
+                prev = out[hi - 1].tolist()
+                continue
+        prev = _sequence_loop(targets, lo, hi, prev, limit, out, limited, wanted)
     return SteerSequence(angle=out, limited=limited, wanted=wanted)

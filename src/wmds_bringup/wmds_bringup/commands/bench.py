@@ -17,7 +17,7 @@ seconds after the manoeuvre started:
 - CAN frames/s and the bus load at 500 kbit/s (47 + 8·DLC bits per standard
   frame, bit stuffing not counted);
 - recorder drops (its /diagnostics);
-- trip latencies, from wmds_safety's benchmark where it exists;
+- trip latencies, from wmds_safety's benchmark (``wmds_safety.trip_bench``);
 - offline analysis speed (``wmds analyze --maneuver urban``).
 """
 
@@ -337,16 +337,9 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
 
 
 def trip_latencies() -> dict[str, Any]:
-    """Trip latencies from wmds_safety's benchmark module, if there is one."""
-    for name in ('wmds_safety.bench', 'wmds_safety.benchmark', 'wmds_safety.trip_bench'):
-        try:
-            module = __import__(name, fromlist=['run'])
-        except ImportError:
-            continue
-        for func in ('trip_latencies', 'run', 'main_figures', 'measure'):
-            if hasattr(module, func):
-                return dict(getattr(module, func)())
-    return {}
+    """Trip latencies: wmds_safety's benchmark (python -m wmds_safety.trip_bench)."""
+    from wmds_safety.trip_bench import trip_latencies as measure
+    return dict(measure())
 
 
 def offline_speed(tmp: Path) -> dict[str, Any]:
@@ -359,11 +352,14 @@ def offline_speed(tmp: Path) -> dict[str, Any]:
     if rc != 0 or not out.is_file():
         return {'offline_problem': f'wmds analyze exited with {rc}'}
     data = json.loads(out.read_text())
-    speed = data.get('speed_x_realtime') or data.get('offline_speed_x_realtime')
+    speed = data.get('offline_speed_x_realtime')
     if speed is None:
         speed = float(data['duration_s']) / wall
-    return {'offline_speed_x_realtime': float(speed), 'offline_wall_s': wall,
-            'offline_duration_s': float(data.get('duration_s', 0.0))}
+    out = {'offline_speed_x_realtime': float(speed), 'offline_wall_s': wall,
+           'offline_duration_s': float(data.get('duration_s', 0.0))}
+    if 'offline_speed_x_realtime_cpu' in data:
+        out['offline_speed_x_realtime_cpu'] = float(data['offline_speed_x_realtime_cpu'])
+    return out
 
 
 def machine() -> dict[str, Any]:
@@ -438,9 +434,10 @@ def main(args: argparse.Namespace) -> int:
             if figures.get('session_exit_code'):
                 code = 1
         if not args.no_trips:
-            result.update({f'trip_{k}' if not k.startswith('trip_') else k: v
-                           for k, v in trip_latencies().items()})
+            print('trip latencies (wmds_safety.trip_bench) ...', flush=True)
+            result.update(trip_latencies())
         if not args.no_offline:
+            print('offline analysis speed (wmds analyze --maneuver urban) ...', flush=True)
             result.update(offline_speed(tmp))
     # cli.md's keys at the top level: the first rate (200 Hz, the target's rate).
     first = result['rates'][f'{rates[0]:g}']

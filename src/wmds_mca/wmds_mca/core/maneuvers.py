@@ -59,13 +59,14 @@ Manoeuvres
     (60-120° turns), 3 side-road crossings, 4 major-road crossings (traffic
     lights), 5 curves, 4 lane splits (lane changes), 1 merge. (The listed counts
     sum to 26, the method's text says 25 situations; the counts are generated as
-    listed.) Normal drivers' levels: acceleration 1-2 m/s², braking 1.5-3 m/s²,
-    junction turns on R = 8-12 m at 2-3.5 m/s² lateral, curves on R = 40-150 m at
-    1-2.5 m/s², jerk-limited onsets (Hann blends of 0.6-2 s), cruising at
-    30-50 km/h with traffic speed changes, stops at junctions and lights, a small
-    lane-keeping yaw noise while moving. The peak of |a| stays below 6 m/s² and
-    ±0.3 g covers far more than 85 % of the samples. Stops pad the drive to
-    exactly 3600 s.
+    listed.) Normal drivers' levels: acceleration 1-2 m/s², braking 1.5-2.9 m/s²,
+    junction turns on R = 8-12 m at 2-2.9 m/s² lateral, curves on R = 40-150 m at
+    1-2.5 m/s²; 12 % of these manoeuvres are brisker, between 0.3 g and 5.5 m/s²
+    (normal drivers stay within ±0.3 g in 85-90 % of their driving and rarely
+    exceed 6 m/s²). Jerk-limited onsets (Hann blends of 0.6-2 s), cruising at
+    25-45 km/h with traffic speed changes (5.5-13.9 m/s), stops at junctions and
+    lights, a small lane-keeping yaw noise while moving (about 0.08 m/s² rms).
+    Standstills pad the drive to exactly 3600 s.
 ``csv:PATH``
     A log with a header naming the columns ``t, a_x, a_y, yaw_rate`` (any order,
     ``yaw_accel`` and other columns are allowed and ignored), time strictly

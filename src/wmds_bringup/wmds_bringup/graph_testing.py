@@ -20,6 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+#: Node names (= executables).
+NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant', 'recorder')
+
 __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'series',
            'stamp_s']
 
@@ -76,25 +79,34 @@ class Session:
         return code
 
     def children(self) -> dict[str, int]:
-        """Node name → pid of the node processes started by this ``wmds run``."""
-        found: dict[str, int] = {}
+        """Node name → pid of the node processes started by this ``wmds run``.
+
+        Descendants, not only children: through ``ros2 run`` a node is a grandchild.
+        """
+        parents: dict[int, int] = {}
+        commands: dict[int, list[str]] = {}
         for entry in Path('/proc').iterdir():
             if not entry.name.isdigit():
                 continue
             try:
                 stat = (entry / 'stat').read_text()
-                ppid = int(stat.rsplit(')', 1)[1].split()[1])
                 cmdline = (entry / 'cmdline').read_bytes().split(b'\0')
-            except (OSError, ValueError, IndexError):
+            except OSError:
                 continue
-            if ppid != self.proc.pid:
+            pid = int(entry.name)
+            parents[pid] = int(stat.rsplit(')', 1)[1].split()[1])
+            commands[pid] = [w.decode(errors='replace') for w in cmdline if w]
+        found: dict[str, int] = {}
+        for pid, words in commands.items():
+            ancestor, hops = parents.get(pid), 0
+            while ancestor not in (None, 0, 1, self.proc.pid) and hops < 10:
+                ancestor, hops = parents.get(ancestor), hops + 1
+            if ancestor != self.proc.pid:
                 continue
-            words = [w.decode(errors='replace') for w in cmdline if w]
             for word in words[:4]:
                 name = Path(word).name
-                if name in ('vehicle_input', 'mca', 'motion_control', 'can_bridge',
-                            'watchdog', 'plant', 'recorder'):
-                    found[name] = int(entry.name)
+                if name in NODES:
+                    found.setdefault(name, pid)
                     break
         return found
 

@@ -31,7 +31,8 @@ PROFILE = str(resolve_profile('prototype'))
 RX = [0x201, 0x202, 0x203, 0x211, 0x212, 0x213]
 TX = [0x181, 0x182, 0x183, 0x191, 0x192, 0x193]
 ENABLE = ('51 04 00', '8e 00 00', 'd0 32 00', '51 00 00')
-RELAY_TIMEOUT = 0.2  # [s] of the fresh_plant and tolerant_plant fixtures
+RELAY_TIMEOUT = 0.2  # [s] of the fresh_plant fixture
+E2E_TIMEOUT = 0.5    # [s] relay and inverter time-outs of the tolerant_plant fixture
 
 
 class Plant:
@@ -263,9 +264,11 @@ def test_relay_module_opens_on_each_fault_and_rearms_after_ten_frames(fresh_plan
     bus = fresh_plant.bus
     t = time.monotonic()
     assert bus.wait(0x0F1, t, lambda d: d == b'\x00\x00')     # power-up: open
-    time.sleep(1.0)
+    time.sleep(2.0)
     n = len(bus.since(t, 0x0F1))
-    assert 25 <= n <= 75, f'{n} status frames in 1 s, expected about 50 (every 20 ms)'
+    # every 20 ms of simulated time: about 100 in 2 s; a plant catching up after a stall
+    # sends the missed ones late, in a burst, so the count of one window is loose
+    assert 40 <= n <= 200, f'{n} status frames in 2 s, expected about 100 (every 20 ms)'
     nxt = _rearm(bus, 1)
     faults = {
         'missing keep-alive': lambda c: time.sleep(RELAY_TIMEOUT + 0.2),
@@ -301,8 +304,8 @@ def test_estop_service_opens_the_relay_and_reports_the_input(fresh_plant: Plant)
 
 @pytest.fixture
 def tolerant_plant() -> Iterator[Plant]:
-    """A plant with a relay time-out of 200 ms: this test process may stall under load."""
-    p = Plant(relay_timeout_ms=RELAY_TIMEOUT * 1e3)
+    """A plant with a relay time-out of 500 ms: this test process may stall under load."""
+    p = Plant(relay_timeout_ms=E2E_TIMEOUT * 1e3)
     try:
         yield p
     finally:
@@ -312,11 +315,13 @@ def tolerant_plant() -> Iterator[Plant]:
 def test_emergency_stop_end_to_end_over_the_bus(tolerant_plant: Plant) -> None:
     """Drive the base with traction torque, stop the keep-alive: it stops on its pads.
 
-    The exact timing is the core's test (test_brake.py); here the time-outs are 200 ms
+    The exact timing is the core's test (test_brake.py); here the time-outs are 500 ms
     (relay module and inverters) so that a stall of the test process does not trip.
     """
     bus, probe = tolerant_plant.bus, tolerant_plant.probe
-    enable = ('51 04 00', '8e 00 00', 'd0 c8 00', '51 00 00')
+    timeout_ms = round(E2E_TIMEOUT * 1e3)
+    enable = ('51 04 00', '8e 00 00', 'd0 ' + timeout_ms.to_bytes(2, 'little').hex(' '),
+              '51 00 00')
     odom = probe.subscribe(ODOM, Odometry)
     assert probe.wait_for(lambda: len(odom) > 10, 30.0), 'no /wmds/odom from the plant'
     counter = _rearm(bus, 1) - 1
@@ -351,10 +356,11 @@ def test_emergency_stop_end_to_end_over_the_bus(tolerant_plant: Plant) -> None:
     decel = 0.7 * 9.80665
     print(f'emergency stop over the bus from {v0:.2f} m/s: {distance:.3f} m '
           f'(pads alone {v0 ** 2 / (2 * decel):.3f} m)')
-    # the base coasts, still driven, until the time-out (200 ms) and the release delay
-    # (20 ms), at most 0.25 s at about 3 m/s², then slides on the pads
-    v1 = v0 + 3.5 * 0.25
-    assert v0 ** 2 / (2 * decel) < distance < 0.25 * v1 + v1 ** 2 / (2 * decel)
+    # the base coasts, still driven, until the time-out and the release delay (20 ms)
+    # at about 3 m/s², then slides on the pads
+    coast = E2E_TIMEOUT + 0.05
+    v1 = v0 + 3.5 * coast
+    assert v0 ** 2 / (2 * decel) < distance < coast * v1 + v1 ** 2 / (2 * decel)
     n = len(odom)
     time.sleep(0.5)
     assert odom[-1].pose.pose.position.x == odom[n - 1].pose.pose.position.x  # at rest

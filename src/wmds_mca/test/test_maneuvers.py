@@ -277,10 +277,10 @@ float64 z
 
 
 def write_bag(path: Path, samples: list[tuple[float, float, float, float]],
-              topic: str = '/vehicle/imu') -> None:
+              topic: str = '/vehicle/imu', chunk_size: int = 1024 * 1024) -> None:
     from mcap_ros2.writer import Writer
     with path.open('wb') as stream:
-        writer = Writer(stream)
+        writer = Writer(stream, chunk_size=chunk_size)
         schema = writer.register_msgdef('sensor_msgs/msg/Imu', IMU_MSGDEF)
         for t, ax, ay, r in samples:
             sec = int(math.floor(t))
@@ -324,3 +324,14 @@ def test_mcap_errors_name_the_message(tmp_path: Path) -> None:
     garbage.write_bytes(b'not a bag')
     with pytest.raises(ManeuverError, match='cannot be read'):
         load_mcap(garbage)
+
+
+def test_mcap_of_a_crashed_recorder_replays_up_to_the_crash(tmp_path: Path) -> None:
+    bag = tmp_path / 'full.mcap'
+    write_bag(bag, [(100.0 + 0.01 * k, 0.5, 0.0, 0.0) for k in range(2000)], chunk_size=8192)
+    data = bag.read_bytes()
+    torn = tmp_path / 'torn.mcap'
+    torn.write_bytes(data[: 2 * len(data) // 3])
+    log = load_mcap(torn)
+    assert 100 < log.n < 2000
+    assert log.events and log.events[0].label.startswith('bag truncated after message')

@@ -83,10 +83,11 @@ Manoeuvres
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import os
 from pathlib import Path
+import struct
 
 import numpy as np
 from wmds_common.core.params import ParamSpec
@@ -916,6 +917,10 @@ def _mcap_file(path: Path) -> Path:
 def load_mcap(path: str | os.PathLike[str], topic: str = '/vehicle/imu') -> ManeuverSeries:
     """Read the vehicle input recorded on ``topic`` of an MCAP bag.
 
+    The file is read linearly, record by record, so a bag whose recorder crashed
+    (no summary, a torn last chunk) is replayed up to the crash; the series then
+    carries an event ``bag truncated after message N``.
+
     Parameters
     ----------
     path : path
@@ -935,43 +940,72 @@ def load_mcap(path: str | os.PathLike[str], topic: str = '/vehicle/imu') -> Mane
         finite or implausible, stamps not increasing, fewer than two messages.
     """
     from mcap.exceptions import McapError
-    from mcap.reader import make_reader
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
 
     file = _mcap_file(Path(path))
     rows: list[tuple[float, float, float, float]] = []
     previous_t = -math.inf
+    topics: set[str] = set()
+    truncated = ''
+    factory = DecoderFactory()
+    schemas: dict[int, Schema] = {}
+    decoders: dict[int, Callable[[bytes], object]] = {}
     try:
         with file.open('rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            summary = reader.get_summary()
-            topics = sorted({c.topic for c in summary.channels.values()}) if summary else []
-            if summary is not None and topic not in topics:
-                raise ManeuverError(f'{file}: no {topic} messages (topics: '
-                                    f'{", ".join(topics) or "none"})')
-            for index, (_schema, _channel, message, msg) in enumerate(
-                    reader.iter_decoded_messages(topics=[topic])):
-                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                t = stamp if stamp > 0.0 else message.log_time * 1e-9
-                where = f'{file} message {index} of {topic} (log time {message.log_time} ns)'
-                values = {'t': t, 'a_x': float(msg.linear_acceleration.x),
-                          'a_y': float(msg.linear_acceleration.y),
-                          'yaw_rate': float(msg.angular_velocity.z)}
-                _check_row(where, values)
-                if t <= previous_t:
-                    raise ManeuverError(f'{where}: stamp {t:.9f} s is not after the previous '
-                                        f'{previous_t:.9f} s; time must increase')
-                previous_t = t
-                rows.append((t, values['a_x'], values['a_y'], values['yaw_rate']))
+            try:
+                for record in StreamReader(stream).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        topics.add(record.topic)
+                        if record.topic == topic:
+                            decoder = factory.decoder_for(record.message_encoding,
+                                                          schemas.get(record.schema_id))
+                            if decoder is None:
+                                raise ManeuverError(f'{file}: {topic} has no ROS 2 schema '
+                                                    f'({record.message_encoding})')
+                            decoders[record.id] = decoder
+                    elif isinstance(record, Message) and record.channel_id in decoders:
+                        index = len(rows)
+                        where = (f'{file} message {index} of {topic} (log time '
+                                 f'{record.log_time} ns)')
+                        msg: object = decoders[record.channel_id](record.data)
+                        stamp = msg.header.stamp  # type: ignore[attr-defined]
+                        t = stamp.sec + stamp.nanosec * 1e-9
+                        if t <= 0.0:
+                            t = record.log_time * 1e-9
+                        acc = msg.linear_acceleration  # type: ignore[attr-defined]
+                        values = {'t': t, 'a_x': float(acc.x), 'a_y': float(acc.y),
+                                  'yaw_rate': float(msg.angular_velocity.z)}  # type: ignore
+                        _check_row(where, values)
+                        if t <= previous_t:
+                            raise ManeuverError(f'{where}: stamp {t:.9f} s is not after the '
+                                                f'previous {previous_t:.9f} s; time must '
+                                                'increase')
+                        previous_t = t
+                        rows.append((t, values['a_x'], values['a_y'], values['yaw_rate']))
+            except (McapError, struct.error, EOFError) as exc:
+                if not rows:
+                    raise
+                truncated = f'bag truncated after message {len(rows) - 1} ({exc or "torn"})'
     except ManeuverError:
         raise
-    except (McapError, OSError, ValueError, AttributeError, KeyError) as exc:
-        raise ManeuverError(f'{file}: cannot be read as an MCAP bag with {topic}: {exc}') \
-            from exc
+    except (McapError, OSError, ValueError, AttributeError, KeyError, struct.error,
+            EOFError) as exc:
+        raise ManeuverError(f'{file}: cannot be read as an MCAP bag with {topic}: '
+                            f'{type(exc).__name__} {exc}') from exc
+    if not rows and topic not in topics:
+        raise ManeuverError(f'{file}: no {topic} messages (topics: '
+                            f'{", ".join(sorted(topics)) or "none"})')
     if len(rows) < 2:
         raise ManeuverError(f'{file}: {len(rows)} {topic} messages, need at least 2')
     data = np.array(rows)
-    return from_arrays(f'mcap:{path}', data[:, 0], data[:, 1], data[:, 2], data[:, 3])
+    series = from_arrays(f'mcap:{path}', data[:, 0], data[:, 1], data[:, 2], data[:, 3])
+    if truncated:
+        series = replace(series, events=(Event(float(series.t[-1]), truncated),))
+    return series
 
 
 # --------------------------------------------------------------------------------------

@@ -340,3 +340,17 @@ def test_pretuned_urban_drive_violations_per_minute_are_moderate() -> None:
     print(f'urban seed 1, 10 min, d = 1.49, T = 1.6 s: {count.per_minute:.2f} violations/min, '
           f'max rate {count.rate_max:.2f} m/s³, max accel {count.accel_max:.2f} m/s⁴')
     assert count.per_minute < 10.0
+
+
+def test_step_cost_is_printed() -> None:
+    """A benchmark figure (printed, never asserted): one MCA step in pure Python."""
+    import time
+    m = make()
+    base = BaseState(1.0, 2.0, 0.3, 0.1, -0.2)
+    n = 20000
+    start = time.perf_counter()
+    for k in range(n):
+        m.step(1.0 if k % 400 < 200 else -1.0, 0.5, 0.1, base)
+    cost = (time.perf_counter() - start) / n
+    print(f'MCA step: {cost * 1e6:.1f} µs ({cost / 0.005 * 100:.2f} % of a 5 ms period)')
+    assert m.steps == n

@@ -20,10 +20,18 @@ from typing import Any
 import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from wmds_common.canbus import open_bus
 from wmds_common.msgs import seconds_stamp, yaw_quaternion
-from wmds_common.topics import DIAGNOSTICS, DRIVE_STATUS, HEARTBEAT, ODOM
+from wmds_common.topics import (
+    DIAGNOSTICS,
+    DRIVE_STATUS,
+    HEARTBEAT,
+    ODOM,
+    WHEEL_CMD,
+    WHEEL_JOINTS,
+)
 
 from wmds_safety.core import relay_protocol as rp
 
@@ -218,11 +226,14 @@ class GraphFeeder:
         self.odom_on = True
         self.odom_nan = False
         self.inverters: dict[str, tuple[int, str]] = {}
+        #: Wheel torque [N m] of a /motion_control/wheel_cmd stream (steer 0), None for none.
+        self.wheel_torque: float | None = None
         self.period = 1.0 / rate
         self._hb_pub = probe.publisher(HEARTBEAT, Header)
         self._odom_pub = probe.publisher(ODOM, Odometry)
         self._drive_pub = probe.publisher(DRIVE_STATUS, DiagnosticArray)
         self._diag_pub = probe.publisher(DIAGNOSTICS, DiagnosticArray)
+        self._cmd_pub = probe.publisher(WHEEL_CMD, JointState)
         self.odom_log: list[tuple[float, float, float]] = []
         #: Monotonic time of the last heartbeat published per name [s].
         self.last_beat: dict[str, float] = {}
@@ -271,6 +282,14 @@ class GraphFeeder:
                     self._odom_pub.publish(msg)
                     self.odom_log.append((now, self.position[0], self.position[1]))
                     del self.odom_log[:-2000]
+                if self.wheel_torque is not None:
+                    cmd = JointState(name=list(WHEEL_JOINTS))
+                    cmd.header.stamp = stamp
+                    cmd.header.frame_id = 'base_link'
+                    cmd.position = [0.0] * 6
+                    cmd.velocity = [0.0] * 6
+                    cmd.effort = [float(self.wheel_torque)] * 3 + [0.0] * 3
+                    self._cmd_pub.publish(cmd)
                 if self.inverters:
                     arr = DiagnosticArray()
                     arr.header.stamp = stamp

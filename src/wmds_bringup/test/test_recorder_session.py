@@ -2,7 +2,10 @@
 
 The publishers run in a process of their own (this file, run as a script), so the
 test process stays light. Each stream message carries its index in
-``header.frame_id``: the bag must hold exactly the sent sequence, in order.
+``header.frame_id``: the bag must hold exactly the sent sequence, in order. The
+topics carry the graph's names under a prefix of this run's own: a graph of
+another test run that happens to share the ROS domain neither disturbs this one
+nor receives its samples (a latched /vehicle/done would end its manoeuvre).
 """
 
 from __future__ import annotations
@@ -17,17 +20,18 @@ import time
 
 import pytest
 
-BEST_EFFORT = '/test/best_effort'
+PREFIX = os.environ.setdefault('WMDS_TEST_TOPIC_PREFIX', f'/rec{os.getpid()}')
+BEST_EFFORT = PREFIX + '/test/best_effort'
 STREAMS = {  # topic: (type, rate divider)
-    '/wmds/odom': ('nav_msgs/msg/Odometry', 1),
-    '/wmds/imu': ('sensor_msgs/msg/Imu', 1),
-    '/drive/joint_states': ('sensor_msgs/msg/JointState', 1),
-    '/mca/accel_ref': ('geometry_msgs/msg/AccelStamped', 1),
-    '/test/best_effort': ('std_msgs/msg/Header', 4),
+    PREFIX + '/wmds/odom': ('nav_msgs/msg/Odometry', 1),
+    PREFIX + '/wmds/imu': ('sensor_msgs/msg/Imu', 1),
+    PREFIX + '/drive/joint_states': ('sensor_msgs/msg/JointState', 1),
+    PREFIX + '/mca/accel_ref': ('geometry_msgs/msg/AccelStamped', 1),
+    BEST_EFFORT: ('std_msgs/msg/Header', 4),
 }
-LATE = '/test/late'            # created a third into the session
-MIXED = '/test/mixed'          # a best-effort publisher joins a reliable one half-way
-LATCHED = '/vehicle/done'      # published once, before the recorder subscribes
+LATE = PREFIX + '/test/late'        # created a third into the session
+MIXED = PREFIX + '/test/mixed'      # a best-effort publisher joins a reliable one half-way
+LATCHED = PREFIX + '/vehicle/done'  # published once, before the recorder subscribes
 
 
 # --- the publisher process -------------------------------------------------------------
@@ -58,7 +62,7 @@ def _publish(duration: float, rate: float, out: str) -> None:  # noqa: C901 - a 
     latched.publish(Bool(data=True))
     pubs = {}
     for topic, (type_name, _) in STREAMS.items():
-        qos = qos_profile_sensor_data if topic == '/test/best_effort' else reliable
+        qos = qos_profile_sensor_data if topic == BEST_EFFORT else reliable
         pubs[topic] = node.create_publisher(cls(type_name), topic, qos)
     pubs[MIXED] = node.create_publisher(Header, MIXED, reliable)
     sent = dict.fromkeys(list(pubs) + [LATE, MIXED + '#be'], 0)
@@ -113,6 +117,7 @@ def _publish(duration: float, rate: float, out: str) -> None:  # noqa: C901 - a 
 
 def _publisher(env: dict[str, str], duration: float, rate: float, out: str
                ) -> subprocess.Popen[bytes]:
+    env = dict(env, WMDS_TEST_TOPIC_PREFIX=PREFIX)
     return subprocess.Popen([sys.executable, __file__, '--duration', str(duration),
                              '--rate', str(rate), '--out', out], env=env,
                             start_new_session=True)
@@ -235,7 +240,7 @@ def test_kill_9_leaves_a_file_readable_up_to_its_last_flush(
     assert rec.returncode == -signal.SIGKILL
     messages, result = read_bag(bag_path)
     assert not result.complete and result.error  # no summary: the stream ended early
-    odom = [m for m in messages if m.topic == '/wmds/odom']
+    odom = [m for m in messages if m.topic == PREFIX + '/wmds/odom']
     assert odom, 'nothing of the session survived'
     # What survived is a contiguous prefix of what was sent ...
     assert [m.decoded.header.frame_id for m in odom] == [str(i) for i in range(len(odom))]

@@ -163,8 +163,9 @@ def test_washout_brings_the_base_back_with_a_test_local_double_integrator(
         assert probe.wait_for(lambda: len(track) > 50, 30.0), 'the chain does not run'
         assert probe.call(Trigger, '/vehicle_input/start', timeout=20.0).success
         assert probe.wait_for(lambda: any(m.data for m in list(done)), 30.0)
-        t_end = time.monotonic()
-        probe.wait_for(lambda: track[-1][0] > t_end + 20.0, 40.0)
+        n_end = len(track)
+        # 20 s of washout in sample time (one /mca/accel_ref per 5 ms sample)
+        assert probe.wait_for(lambda: len(track) > n_end + 4000, 90.0)
     finally:
         assert vin.stop() == 0 and mca.stop() == 0
     distances = [r for _, r in track]
@@ -172,7 +173,7 @@ def test_washout_brings_the_base_back_with_a_test_local_double_integrator(
     print(f'base: peak distance {peak:.1f} m, {distances[-1]:.1f} m 20 s after the end')
     assert peak > 20.0                                  # the T-junction moved the base
     assert distances[-1] < 0.5 * peak                   # and the washout brings it back
-    tail = [r for t, r in track if t > track[-1][0] - 5.0]
+    tail = distances[-1000:]                            # the last 5 s
     assert tail[-1] < tail[0]                           # still approaching the origin
 
 

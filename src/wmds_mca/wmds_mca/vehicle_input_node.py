@@ -4,10 +4,12 @@ A thin ROS shell around :func:`wmds_mca.core.maneuvers.generate`: the series is
 built once at start-up on the grid of ``rate`` and played sample by sample from a
 timer (the working loop, which also sends the heartbeat). Before the start and
 after the end it publishes zero samples at the same rate (the vehicle stands), so
-the chain keeps running and the washout can act. If the timer falls behind, the
-due samples are sent in short bursts (at most :data:`MAX_BURST` per tick), so the
-playback keeps real time and no sample is skipped; each stamp is the time of its
-publication.
+the chain keeps running and the washout can act. Samples follow a sample clock
+(one per 1/rate since the first tick): if the timer falls behind, the due samples
+are sent in short bursts (at most :data:`MAX_BURST` per tick), so the stream keeps
+real time and no manoeuvre sample is skipped; beyond :data:`MAX_LAG` of lag the
+clock is resynchronised (WARN: the playback is stretched). Each stamp is the time
+of its publication.
 
 Parameters (:data:`~wmds_mca.core.maneuvers.VEHICLE_INPUT_SPECS`)
     maneuver (str): t_junction, t_junction_6, eight_track, eight_track_slow,
@@ -42,10 +44,12 @@ import wmds_common.topics as topics
 
 from .core.maneuvers import generate, maneuver_problem, ManeuverError, VEHICLE_INPUT_SPECS
 
-__all__ = ['VehicleInputNode', 'main', 'MAX_BURST']
+__all__ = ['VehicleInputNode', 'main', 'MAX_BURST', 'MAX_LAG']
 
 #: Most samples sent in one timer tick when the playback has fallen behind.
 MAX_BURST = 5
+#: Lag behind real time [s] above which the sample clock is resynchronised (WARN).
+MAX_LAG = 1.0
 
 
 class VehicleInputNode(WmdsNode):
@@ -67,8 +71,8 @@ class VehicleInputNode(WmdsNode):
         self.state = 'waiting'
         self.index = 0
         self.published = 0
-        self._start_ns = 0
-        self._lag = 0.0
+        self._clock_ns: int | None = None
+        self._resyncs = 0
         self._msg = Imu()
         self._msg.header.frame_id = topics.FRAME_VEHICLE
         self._msg.orientation.w = 1.0
@@ -92,7 +96,6 @@ class VehicleInputNode(WmdsNode):
     def _start(self) -> None:
         self.state = 'playing'
         self.index = 0
-        self._start_ns = self.get_clock().now().nanoseconds
         self._done_pub.publish(Bool(data=False))
         self.health.set_value('state', self.state)
         self.get_logger().info(f'playing {self.series.name}')
@@ -130,27 +133,32 @@ class VehicleInputNode(WmdsNode):
     def _tick(self) -> None:
         if self.state == 'waiting' and self.autostart and self._pub.get_subscription_count():
             self._start()
-        if self.state == 'playing':
-            elapsed = (self.get_clock().now().nanoseconds - self._start_ns) * 1e-9
-            due = int(elapsed * self.rate) + 1 - self.index
-            s = self.series
-            for _ in range(max(1, min(due, MAX_BURST))):
+        now_ns = self.get_clock().now().nanoseconds
+        if self._clock_ns is None:
+            self._clock_ns = now_ns
+        # samples due on the sample clock (one per 1/rate since the first tick)
+        due = int((now_ns - self._clock_ns) * 1e-9 * self.rate) + 1 - self.published
+        s = self.series
+        for _ in range(max(1, min(due, MAX_BURST))):
+            if self.state == 'playing':
                 k = self.index
                 self._publish(float(s.a_x[k]), float(s.a_y[k]), float(s.yaw_rate[k]))
                 self.index += 1
                 if self.index >= s.n:
                     self._finish()
-                    break
-            lag = max(0.0, (due - MAX_BURST) * self.dt)
-            if lag > 1.0:
-                self.health.warn('behind', f'playback {lag:.1f} s behind real time (rate '
-                                 f'{self.rate:g} Hz): the host is overloaded')
-            elif lag == 0.0:
-                self.health.clear('behind')
-            self._lag = lag
-            self.health.set_value('sample', self.index)
-        else:
-            self._publish(0.0, 0.0, 0.0)
+            else:
+                self._publish(0.0, 0.0, 0.0)
+        lag = max(0.0, (due - MAX_BURST) * self.dt)
+        if lag > MAX_LAG:
+            # overloaded host: give up real time rather than send ever longer bursts
+            self._clock_ns = now_ns - int((self.published - 1) * self.dt * 1e9)
+            self._resyncs += 1
+            self.health.set_value('resyncs', self._resyncs)
+            self.health.warn('behind', f'playback fell {lag:.1f} s behind real time (rate '
+                             f'{self.rate:g} Hz): host overloaded, playback stretched')
+        elif lag == 0.0:
+            self.health.clear('behind')
+        self.health.set_value('sample', self.index)
         self.health.beat()
 
 

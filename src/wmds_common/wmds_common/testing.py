@@ -12,9 +12,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import fcntl
 import os
 import random
 import sys
+import tempfile
 import threading
 import time
 from typing import Any
@@ -32,8 +34,37 @@ __all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe']
 _rng = random.Random(os.getpid() ^ time.time_ns())
 
 
+#: Lock files of the domains this process holds, oldest first (see unique_domain_id).
+_domain_claims: list[int] = []
+_MAX_CLAIMS = 16
+
+
 def unique_domain_id() -> int:
-    """A ROS domain id unlikely to be used by another test run on this machine."""
+    """A ROS domain id that no other test run on this machine holds.
+
+    Each id is claimed with an exclusive lock on ``<tmp>/wmds-ros-domain-<id>.lock``
+    (released when the process ends, or when it holds more than 16 claims, the
+    oldest first), so test runs started at the same time by different people get
+    different domains; a random pick alone collided (a plant of one run published
+    into another run's test). Falls back to a random id when every id is held.
+    """
+    ids = list(range(1, 101))
+    _rng.shuffle(ids)
+    for domain in ids:
+        path = os.path.join(tempfile.gettempdir(), f'wmds-ros-domain-{domain}.lock')
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _domain_claims.append(fd)
+        while len(_domain_claims) > _MAX_CLAIMS:
+            os.close(_domain_claims.pop(0))
+        return domain
     return _rng.randrange(1, 101)
 
 

@@ -42,8 +42,9 @@ NODE_PACKAGES = {
     'recorder': 'wmds_bringup',
 }
 
-#: Streams of the control path: reliable, the latest few samples.
-STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+#: Streams: reliable, with a history deep enough (0.5 s at 200 Hz) that a reader
+#: starved of CPU for a moment (the recorder, a loaded machine) loses nothing.
+STREAM_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.VOLATILE)
 

@@ -49,7 +49,8 @@ RELAY_TIMEOUT_MS = 200.0
 NODE_OVERRIDES: dict[str, dict[str, Any]] = {
     'plant': {'relay_timeout_ms': RELAY_TIMEOUT_MS},
     'can_bridge': {'cmd_timeout': 1.0, 'reply_timeout': 1.0, 'startup_grace': 5.0,
-                   'inverter_can_timeout_ms': 1000},
+                   'inverter_can_timeout_ms': 1000, 'enable_reply_timeout': 2.0,
+                   'enable_confirm_timeout': 2.0},
     'mca': {'odom_timeout': 1.0, 'input_max_age': 1.0},
     'motion_control': {'state_timeout': 1.0},
     'vehicle_input': {'autostart': False},

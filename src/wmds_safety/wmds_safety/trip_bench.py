@@ -129,7 +129,7 @@ class _Bench:
                     if not event.closed:
                         t_open = event.t
                         break
-            t_stop = self._stop_after(t_inject - 0.5) if t_stop is None else t_stop
+            t_stop = self._stop_after(t_inject) if t_stop is None else t_stop
             time.sleep(0.002)
         tripped = self.state().get('trip_cause', '')
         self._healthy()

@@ -69,7 +69,7 @@ watchdog:
     relay_status_timeout: 0.1   # relay module status every 20 ms [s]
     relay_feedback_grace: 0.4   # > 10 re-arm frames x 20 ms + relay_status_timeout [s]
     loop_period: 0.01           # working loop [s]
-    loop_overrun: 0.025         # < relay_timeout_ms - relay_keepalive_period_ms = 30 ms [s]
+    loop_overrun: 0.03          # keep-alive gap 20 - 5 + 30 + 5 ms margin <= relay_timeout_ms [s]
     relay_driver: can_keepalive # can_keepalive, gpio or none
 
 motion_control:

@@ -18,8 +18,8 @@ from .geofence import Geofence, polygon_problems
 from .supervision import SupervisionConfig
 
 __all__ = ['WATCHDOG_SPECS', 'RELAY_DRIVER_NAMES', 'DEFAULT_EXPECTED_NODES',
-           'DEFAULT_STOP_DECELERATION', 'config_problems', 'make_geofence',
-           'make_supervision_config']
+           'DEFAULT_STOP_DECELERATION', 'KEEPALIVE_TRANSPORT_MARGIN', 'config_problems',
+           'make_geofence', 'make_supervision_config']
 
 #: Drivers of the clamp relay (:mod:`wmds_safety.relay`).
 RELAY_DRIVER_NAMES = ('can_keepalive', 'gpio', 'none')
@@ -27,6 +27,9 @@ RELAY_DRIVER_NAMES = ('can_keepalive', 'gpio', 'none')
 #: Every other node of the graph (interfaces.md): the five others and the recorder.
 DEFAULT_EXPECTED_NODES = ['vehicle_input', 'mca', 'motion_control', 'can_bridge', 'plant',
                           'recorder']
+
+#: Allowance for the keep-alive's transport and the module's own sampling [s].
+KEEPALIVE_TRANSPORT_MARGIN = 0.005
 
 #: method.md §6: about 7 m/s² mean deceleration was measured on the pads; pad friction
 #: 0.7-1.0 gives 6.9-9.8 m/s². The default stays below both the measured mean and
@@ -80,7 +83,7 @@ WATCHDOG_SPECS: tuple[ParamSpec, ...] = (
               default=0.01, lower=0.001, upper=0.1, unit='s', read_only=True),
     ParamSpec('loop_overrun', 'float',
               'longest interval between two loop ticks before the watchdog trips itself [s]',
-              default=0.025, lower=0.002, upper=10.0, unit='s', safety=True),
+              default=0.03, lower=0.002, upper=10.0, unit='s', safety=True),
     ParamSpec('relay_driver', 'str', 'driver of the clamp relay',
               default='can_keepalive', choices=RELAY_DRIVER_NAMES, read_only=True),
     ParamSpec('gpio_chip', 'str', 'gpio driver: GPIO chip device [-]',
@@ -112,8 +115,12 @@ def config_problems(values: Mapping[str, Any]) -> list[str]:
     - ``workspace_polygon`` is a simple polygon (:func:`polygon_problems`).
     - ``heartbeat_timeout > 2·loop_period``: an age is sampled once per loop, so
       a shorter time-out would trip on the loop's own granularity.
-    - ``relay_keepalive_period + loop_overrun < relay_timeout``: a loop that is
-      late by less than the overrun limit still feeds the module in time.
+    - ``relay_keepalive_period - loop_period/2 + loop_overrun +
+      KEEPALIVE_TRANSPORT_MARGIN <= relay_timeout``: a keep-alive is due
+      ``loop_period/2`` early, so the longest gap between two keep-alives of a
+      loop that is late by less than the overrun limit is the period less half
+      a loop plus that overrun; with the transport margin it still reaches the
+      module in time (defaults: 20 - 5 + 30 + 5 = 50 ms).
     - ``loop_overrun > loop_period``.
     - ``relay_feedback_grace > relay_rearm_frames · relay_keepalive_period +
       relay_status_timeout`` (can_keepalive): the module needs that long to
@@ -123,7 +130,7 @@ def config_problems(values: Mapping[str, Any]) -> list[str]:
     Examples
     --------
     >>> base = dict(workspace_polygon=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0], heartbeat_timeout=0.05,
-    ...             loop_period=0.01, loop_overrun=0.025, relay_keepalive_period_ms=20.0,
+    ...             loop_period=0.01, loop_overrun=0.03, relay_keepalive_period_ms=20.0,
     ...             relay_timeout_ms=50.0, relay_feedback_grace=0.4, relay_rearm_frames=10,
     ...             relay_status_timeout=0.1, relay_driver='can_keepalive',
     ...             expected_nodes=['mca'])
@@ -144,9 +151,11 @@ def config_problems(values: Mapping[str, Any]) -> list[str]:
     if values['relay_driver'] == 'can_keepalive':
         keepalive = 1e-3 * values['relay_keepalive_period_ms']
         timeout = 1e-3 * values['relay_timeout_ms']
-        if keepalive + overrun >= timeout:
-            problems.append(f'relay_keepalive_period_ms + loop_overrun = '
-                            f'{1e3 * (keepalive + overrun):g} ms, must be < relay_timeout_ms = '
+        gap = keepalive - 0.5 * period + overrun + KEEPALIVE_TRANSPORT_MARGIN
+        if gap > timeout + 1e-9:
+            problems.append(f'relay_keepalive_period_ms - loop_period/2 + loop_overrun + '
+                            f'{1e3 * KEEPALIVE_TRANSPORT_MARGIN:g} ms transport margin = '
+                            f'{1e3 * gap:g} ms, must be <= relay_timeout_ms = '
                             f'{1e3 * timeout:g} ms (a late loop must still feed the module)')
         needed = values['relay_rearm_frames'] * keepalive + values['relay_status_timeout']
         if values['relay_feedback_grace'] <= needed:

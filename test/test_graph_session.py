@@ -37,7 +37,12 @@ TAU_LOOP = 1.0 / KI
 #: Allowance for sensor noise and the 1 ms integration of the plant [m/s²].
 NOISE = 0.1
 
-T_JUNCTION_DURATION = 45.0
+T_JUNCTION_DURATION = 40.0
+#: k = 0.5 keeps the base inside the prototype's workspace (±100 m) and below its
+#: max_speed (15 m/s): offline, the ideal base peaks near 47 m at 7.7 m/s and is
+#: back within a few metres after 40 s. At k = 1 with the study's low-pass it would
+#: travel some 130 m at 21 m/s, and the watchdog would rightly trip.
+T_JUNCTION_SCALING = '0.5'
 
 
 def _session(tmp: Path, *args: str) -> dict[str, Any]:
@@ -54,7 +59,7 @@ def _session(tmp: Path, *args: str) -> dict[str, Any]:
 def t_junction(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     tmp = tmp_path_factory.mktemp('t_junction')
     yield _session(tmp, '--maneuver', 't_junction', '--setup', 'dynCLC',
-                   '--duration', str(T_JUNCTION_DURATION))
+                   '--scaling', T_JUNCTION_SCALING, '--duration', str(T_JUNCTION_DURATION))
 
 
 def _odom(topics: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -143,9 +148,9 @@ def test_t_junction_base_moves_as_demanded_and_returns(t_junction: dict[str, Any
     # Offline reference: the same manoeuvre through the MCA and the ideal integration
     # of its output (wmds analyze, no plant), over the same span.
     out = tmp_path / 'analyze.json'
-    code, output = run_wmds(['analyze', '--maneuver', 't_junction', '--duration',
-                             str(T_JUNCTION_DURATION), '--json', str(out)], graph_env(0),
-                            timeout=300.0)
+    code, output = run_wmds(['analyze', '--maneuver', 't_junction', '--scaling',
+                             T_JUNCTION_SCALING, '--duration', str(T_JUNCTION_DURATION),
+                             '--json', str(out)], graph_env(0), timeout=300.0)
     assert code == 0, output
     offline = json.loads(out.read_text())
     peak = float(distance.max())

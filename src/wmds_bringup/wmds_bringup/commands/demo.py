@@ -1,11 +1,17 @@
 """``wmds demo --out DIR``: a T-junction session on the simulated plant, with bag and report.
 
 The whole graph runs as ``wmds run`` starts it (the simulated plant, the motion
-control in ``dynCLC``, the manoeuvre's low-pass tuning), records
-``DIR/session.mcap`` and writes ``DIR/report/`` (summary.json, report.md, PNG
-figures). The session lasts ``--duration`` seconds from the manoeuvre start
-(default 40 s: the T-junction itself is over after about 8.5 s, the rest shows
-the washout bringing the base back towards the origin).
+control in ``dynCLC``), records ``DIR/session.mcap`` and writes ``DIR/report/``
+(summary.json, report.md, PNG figures). The session lasts ``--duration`` seconds
+from the manoeuvre start (default 40 s: the T-junction itself is over after about
+8.5 s, the rest shows the washout bringing the base back towards the origin).
+
+The demo runs at scaling k = 0.5 (``--scaling``): at k = 1 with the study's
+T-junction low-pass (d = 0.46, T = 1.73 s) the ideal base travels some 130 m at up
+to 21 m/s (``wmds analyze --maneuver t_junction --duration 60``), beyond the
+prototype profile's workspace (±100 m) and ``max_speed`` (15 m/s): the watchdog
+rightly trips. At k = 0.5 (the profile's low-pass) the base peaks near 47 m at
+7.7 m/s and is back within a few metres after 40 s.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', type=Path, default=Path('out/demo'), metavar='DIR',
                         help='folder for session.mcap and report/ (default: out/demo)')
     add_session_arguments(parser, maneuver='t_junction', setup='dynCLC')
-    parser.set_defaults(duration=40.0, quiet=True)
+    parser.set_defaults(duration=40.0, quiet=True, scaling=0.5)
     parser.add_argument('--verbose', dest='quiet', action='store_false',
                         help="print the nodes' output too")
 

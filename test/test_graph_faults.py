@@ -42,7 +42,8 @@ def test_bad_arguments_are_refused_before_anything_starts() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize('victim', ['mca', 'plant'])
 def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str) -> None:
-    session = start_wmds(['run', '--maneuver', 't_junction', '--duration', '60',
+    session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+                          '--duration', '60',
                           '--can-channel', unique_can_channel()], _env())
     try:
         assert session.wait_for_line('manoeuvre started', 240), session.output()
@@ -65,7 +66,8 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str)
 @pytest.mark.slow
 def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
     bag = tmp_path / 'session.mcap'
-    session = start_wmds(['run', '--maneuver', 't_junction', '--record', str(bag),
+    session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+                          '--record', str(bag),
                           '--duration', '60', '--can-channel', unique_can_channel()], _env())
     try:
         assert session.wait_for_line('manoeuvre started', 240), session.output()

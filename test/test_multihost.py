@@ -95,6 +95,7 @@ def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_dom
     prefix = ' '.join(hosts.exec_prefix(1))
     cmd = (hosts.exec_prefix(0)
            + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--maneuver', 't_junction',
+              '--scaling', '0.5',
               '--setup', 'dynCLC', '--record', str(bag), '--duration', '12', '--quiet']
            + [f'--prefix={node}:{prefix}' for node in SIM_NODES])
     run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400, cwd=ROOT)

@@ -49,6 +49,10 @@ __all__ = ['ExitCode', 'SafetyView', 'parse_safety_state', 'GraphProcess', 'Grap
            'GraphRunner', 'SessionResult', 'ros2_cli']
 
 
+#: Nodes whose heartbeat is awaited before the next ones start (see GraphRunner.start).
+START_BEFORE_THE_REST = ('plant',)
+
+
 class ExitCode(enum.IntEnum):
     """Exit codes of ``wmds run`` (and ``wmds demo``)."""
 
@@ -411,7 +415,14 @@ class GraphRunner:
         return self.result
 
     def start(self) -> None:
-        """Start the monitor and every node process, in the plan's order."""
+        """Start the monitor and every node process, in the plan's order.
+
+        The nodes after the plant start once the plant's heartbeat came: its
+        emulated inverters and relay module must be on the bus before the
+        can_bridge sends its start-up writes (CAN time-out, the cyclic feedback
+        requests, sent once) and the watchdog its keep-alives, as the real devices
+        are powered before the PCs start the graph.
+        """
         self.monitor = GraphMonitor(int(self.env.get('ROS_DOMAIN_ID', '0') or 0))
         for node in self.plan.nodes:
             proc = GraphProcess(node.package, node.name, [self.profile], node.overrides,
@@ -420,6 +431,9 @@ class GraphRunner:
                                 use_ros2_cli=self.use_ros2_cli)
             self.processes[node.name] = proc
             proc.start()
+            if node.name in START_BEFORE_THE_REST:
+                self._wait(lambda n=node.name, m=self.monitor: m.heartbeat_age(n) < 1.0,
+                           self.startup_timeout, f'the heartbeat of {node.name}')
         how = 'ros2 run' if ros2_cli() and self.use_ros2_cli is not False else 'executables'
         self.say(f'started {len(self.processes)} nodes ({how}): '
                  f'{", ".join(self.processes)}; profile {self.profile}')

@@ -135,7 +135,7 @@ class Health:
     """
 
     def __init__(self, node: Node, hold: float = 1.0, period: float = 0.5,
-                 heartbeat_period: float = 0.005) -> None:
+                 heartbeat_period: float = 0.01) -> None:
         self._node = node
         self._name = node.get_name()
         self._hold = hold

@@ -413,6 +413,9 @@ def print_table(result: dict[str, Any]) -> None:
     for n in nodes:
         print(f'{"CPU " + n + " [% core]":<{width}}'
               + ''.join(f'{_fmt(rates[c].get("cpu_percent", {}).get(n)):>14}' for c in cols))
+    for c in cols:
+        if rates[c].get('session_problem'):
+            print(f'{c} Hz session: {rates[c]["session_problem"]}')
     for key, value in result.items():
         if key.startswith(('trip_', 'offline_')):
             print(f'{key:<{width}}{_fmt(value):>14}')

@@ -109,6 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # the signal shut the context down while a callback was publishing: a clean stop
     finally:
         if isinstance(node, Sink) and args.out:
             with open(args.out, 'w') as f:

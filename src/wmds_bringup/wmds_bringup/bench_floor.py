@@ -48,6 +48,7 @@ class Source(Node):
         self.create_timer(1.0 / rate, self.tick)
 
     def tick(self) -> None:
+        """Publish one sample stamped now."""
         self.msg.header.stamp = self.get_clock().now().to_msg()
         self.pub.publish(self.msg)
 
@@ -68,6 +69,7 @@ class Relay(Node):
             self.create_subscription(AccelStamped, TOPICS[1], self.relay, STREAM_QOS)
 
     def relay(self, msg: Any) -> None:
+        """Publish the next message with the stamp of ``msg``."""
         self.out.header.stamp = msg.header.stamp
         self.pub.publish(self.out)
 
@@ -82,6 +84,7 @@ class Sink(Node):
         self.create_subscription(JointState, TOPICS[2], self.receive, STREAM_QOS)
 
     def receive(self, msg: JointState) -> None:
+        """Keep the latency of one sample and its arrival time."""
         now = self.get_clock().now().nanoseconds
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.latencies_ms.append((now - stamp) * 1e-6)

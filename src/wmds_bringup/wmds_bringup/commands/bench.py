@@ -123,6 +123,7 @@ class CanSniffer:
                 self._last_torque = t
 
     def close(self) -> None:
+        """Stop the reader thread and close the bus."""
         self._running = False
         self._thread.join(2.0)
         self.bus.shutdown()
@@ -188,10 +189,12 @@ class BenchProbe:
                 raise
 
     def values(self, name: str) -> dict[str, str]:
+        """The latest status values of the node ``name`` on /diagnostics."""
         with self.lock:
             return dict(self.status.get(name, {}))
 
     def close(self) -> None:
+        """Destroy the node and shut its context down."""
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)

@@ -118,7 +118,7 @@ class Graph:
     def call(self, name: str) -> Any:
         return self.probe.call(Trigger, name, timeout=20.0)
 
-    def arm(self, timeout: float = 120.0, settle: float = 2.0) -> None:
+    def arm(self, timeout: float = 60.0, settle: float = 2.0) -> None:
         """Arm and stay armed for ``settle`` s (the bridge enables the inverters then).
 
         A loaded machine may flicker a check or fail the bridge's enable sequence:
@@ -147,7 +147,8 @@ class Graph:
                 assert self.probe.wait_for(lambda: self.stops[-1].data is False, 10.0)
                 return
             attempts.append(f'{s["state"]}: {s["trip_message"]}')
-        pytest.fail(f'not armed within {timeout} s: ' + ' | '.join(attempts[-5:]))
+        pytest.fail(f'not armed within {timeout} s: ' + ' | '.join(attempts[-5:])
+                    + f'; last checks: {self.state().get("checks")}')
 
     def assert_tripped(self, causes: tuple[str, ...], text: str = '') -> dict[str, str]:
         s = self.wait_state(lambda s: s['state'] == 'TRIPPED')

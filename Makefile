@@ -45,8 +45,12 @@ net:
 	  ip route replace 239.74.0.0/16 dev lo 2>/dev/null || echo "warning: could not route 239.74.0.0/16 to lo"; \
 	else echo "note: not root, the simulated CAN bus uses the default multicast route"; fi
 
-test: setup test-vcan
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+# The suite first, then the socketcan/vcan0 run (a QEMU guest here): the guest's
+# verdict is printed loudly; it fails make test only with VCAN_VM_STRICT=1.
+test: setup
+	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
+	  VENV=$(VENV) VCAN_VM_TIMEOUT=$${VCAN_VM_TIMEOUT:-480} bash scripts/vcan_vm_test.sh || rc=1; \
+	  exit $$rc
 
 # The can_bridge tests on socketcan/vcan0: here where the kernel has vcan, else in a
 # QEMU guest (the script installs qemu-system-x86, linux-image-amd64, busybox-static

@@ -489,6 +489,7 @@ class DriveController:
         self._command_age = 0.0
         self._poll_next = t + cfg['poll_period']
         self._poll_index = 0
+        self._clear_next = -math.inf
         self.failure = ''       # why the last enable failed ('' while none)
         self._feedback: Sequence[Feedback] = ()
         self.events: list[str] = []
@@ -641,7 +642,7 @@ class DriveController:
             if not stop and t >= self._retry_after:
                 self._begin_enable(t)
             else:
-                return self._poll(t)
+                return self._clear_latched(t) or self._poll(t)
         if self.phase == Phase.ENABLING:
             return self._enable_tick(t, feedback)
         if self.phase == Phase.ENABLED:
@@ -651,6 +652,26 @@ class DriveController:
                 return []
             return self._poll(t)
         return []
+
+    def _clear_latched(self, t: float) -> list[Frame]:
+        """While locked, clear latched error bits (8E 00 00, allowed only while locked).
+
+        A fault that has gone (a CAN time-out latched during a stall while the base
+        stood) would otherwise keep the bridge in ERROR and the watchdog from ever
+        arming; a fault that persists comes back at the inverter's next status.
+        At most once per ``enable_retry_interval``.
+        """
+        if t < self._clear_next:
+            return []
+        latched = [inv for inv, fb in zip(self.inv.inverters, self._feedback, strict=True)
+                   if (fb.get(Reg.ERRORS) or 0) & 0xFFFF]
+        if not latched:
+            return []
+        self._clear_next = t + self.cfg['enable_retry_interval']
+        self._log('locked: clearing latched errors of '
+                  + ', '.join(inv.role for inv in latched))
+        data = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
+        return [Frame(inv.rx_id, data) for inv in latched]
 
     def _poll(self, t: float) -> list[Frame]:
         regs = self.cfg['poll_registers']

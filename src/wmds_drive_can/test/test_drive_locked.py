@@ -1,0 +1,38 @@
+"""The bridge's sequencing while locked (pure core, time passed in)."""
+
+from wmds_common.core.profiles import load_profile
+from wmds_drive_can.core import bamocar
+from wmds_drive_can.core.bamocar import Reg
+from wmds_drive_can.core.drive import BridgeConfig, DriveController, Feedback, Phase
+
+
+def _locked_controller() -> tuple[DriveController, float]:
+    cfg = BridgeConfig.from_params(load_profile('prototype').for_node('can_bridge'))
+    ctl = DriveController(cfg, 0.0)
+    t = 0.0
+    while ctl.phase == Phase.CONFIGURING and t < 5.0:
+        ctl.tick(t, True, [Feedback() for _ in range(6)])
+        t += 0.005
+    assert ctl.phase == Phase.LOCKED
+    return ctl, t
+
+
+def test_latched_errors_are_cleared_while_locked_and_not_more_often_than_the_retry() -> None:
+    ctl, t = _locked_controller()
+    feedback = [Feedback() for _ in range(6)]
+    feedback[2].apply(Reg.ERRORS, 1 << 3, t)   # BUS_TIMEOUT latched on traction_3
+    frames = ctl.tick(t, True, feedback)
+    clear = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
+    assert [f.data for f in frames] == [clear]
+    assert frames[0].can_id == ctl.inv.inverters[2].rx_id
+    assert all(f.data != clear for f in ctl.tick(t + 0.01, True, feedback))
+    later = ctl.tick(t + ctl.cfg['enable_retry_interval'] + 0.01, True, feedback)
+    assert [f.data for f in later] == [clear]
+
+
+def test_nothing_is_cleared_without_latched_errors() -> None:
+    ctl, t = _locked_controller()
+    clear = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
+    for k in range(10):
+        frames = ctl.tick(t + 0.1 * k, True, [Feedback() for _ in range(6)])
+        assert all(f.data != clear for f in frames)

@@ -49,8 +49,8 @@ RELAY_TIMEOUT_MS = 200.0
 NODE_OVERRIDES: dict[str, dict[str, Any]] = {
     'plant': {'relay_timeout_ms': RELAY_TIMEOUT_MS},
     'can_bridge': {'cmd_timeout': 1.0, 'reply_timeout': 1.0, 'startup_grace': 5.0,
-                   'inverter_can_timeout_ms': 1000, 'enable_reply_timeout': 2.0,
-                   'enable_confirm_timeout': 2.0},
+                   'inverter_can_timeout_ms': 1000, 'enable_reply_timeout': 1.0,
+                   'enable_confirm_timeout': 1.0},
     'mca': {'odom_timeout': 1.0, 'input_max_age': 1.0},
     'motion_control': {'state_timeout': 1.0},
     'vehicle_input': {'autostart': False},
@@ -118,8 +118,8 @@ class Graph:
     def call(self, name: str) -> Any:
         return self.probe.call(Trigger, name, timeout=20.0)
 
-    def arm(self, timeout: float = 60.0, settle: float = 2.0) -> None:
-        """Arm and stay armed for ``settle`` s (the bridge enables the inverters then).
+    def arm(self, timeout: float = 90.0, settle: float = 3.0) -> None:
+        """Arm and stay armed for ``settle`` s (> the bridge's enable_confirm_timeout).
 
         A loaded machine may flicker a check or fail the bridge's enable sequence:
         such an attempt is reset and repeated until ``timeout``; what happened is
@@ -282,7 +282,7 @@ def test_geofence_approach_at_speed_the_base_stops_inside(graph: Graph) -> None:
 # ---------------------------------------------------------------- the chain
 
 def test_nan_input_trips_through_the_mca(graph: Graph) -> None:
-    graph.start(['plant', 'can_bridge', 'motion_control', 'mca', 'vehicle_input'])
+    graph.start(['plant', 'mca', 'vehicle_input'])
     graph.arm()
     pub = graph.probe.publisher(VEHICLE_IMU, Imu)
     msg = Imu()

@@ -80,12 +80,25 @@ class Graph:
         self.odom = probe.subscribe(ODOM, Odometry)
 
     def start(self, nodes: list[str], **watchdog: Any) -> None:
-        for node in nodes:
+        """Start the plant first and the rest once it beats (as ``wmds run`` does).
+
+        The bridge's start-up writes and cyclic read requests must reach emulated
+        inverters that are already on the bus.
+        """
+        from std_msgs.msg import Header
+        from wmds_common.topics import HEARTBEAT
+        beats = self.probe.subscribe(HEARTBEAT, Header)
+        ordered = sorted(nodes, key=lambda n: n != 'plant')
+        for node in ordered:
             overrides = {'can_channel': self.channel, **NODE_OVERRIDES[node]}
             if node == 'recorder':
                 overrides['path'] = str(self.tmp / 'session.mcap')
             self.procs[node] = NodeProcess(PACKAGES[node], node, [PROFILE], overrides,
                                            env=self.env).start()
+            if node == 'plant':
+                assert self.probe.wait_for(
+                    lambda: any(b.frame_id == 'plant' for b in list(beats)), 60.0), (
+                        'the plant does not beat')
         params = {'can_channel': self.channel, 'expected_nodes': nodes, **TOLERANT,
                   'relay_timeout_ms': RELAY_TIMEOUT_MS, 'loop_overrun': 0.15}
         params.update(watchdog)

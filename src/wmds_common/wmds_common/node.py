@@ -152,7 +152,9 @@ class Health:
     def beat(self) -> None:
         """Publish the heartbeat, at most once per heartbeat period; call it every cycle."""
         now = time.monotonic()
-        if now - self._last_beat < self._heartbeat_period:
+        # 20 % slack: a loop whose period equals heartbeat_period beats on every
+        # cycle instead of every other one when a cycle comes a little early
+        if now - self._last_beat < 0.8 * self._heartbeat_period:
             return
         self._last_beat = now
         self._heartbeat.stamp = self._node.get_clock().now().to_msg()

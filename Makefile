@@ -1,6 +1,7 @@
 # WMDS controller: two commands on a fresh machine, `make demo` and `make test`.
 # Everything runs from the project's own virtualenv (.venv), created by `make setup`.
 
+SHELL := /bin/bash
 PYTHON ?= python3.11
 VENV := $(CURDIR)/.venv
 BIN := $(VENV)/bin
@@ -45,12 +46,15 @@ net:
 	  ip route replace 239.74.0.0/16 dev lo 2>/dev/null || echo "warning: could not route 239.74.0.0/16 to lo"; \
 	else echo "note: not root, the simulated CAN bus uses the default multicast route"; fi
 
-# The suite first, then the socketcan/vcan0 run (a QEMU guest here): the guest's
-# verdict is printed loudly; it fails make test only with VCAN_VM_STRICT=1.
+# The socketcan/vcan0 run first (a QEMU guest here, 480 s at most; its verdict is
+# printed loudly and fails make test only with VCAN_VM_STRICT=1), then the suite, so
+# that pytest's summary closes the output. The guest's output goes through a pipe:
+# QEMU opens its stdout chardev with O_TRUNC, which would empty a log file.
 test: setup
-	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
-	  VENV=$(VENV) VCAN_VM_TIMEOUT=$${VCAN_VM_TIMEOUT:-480} bash scripts/vcan_vm_test.sh || rc=1; \
-	  exit $$rc
+	@set -o pipefail; VENV=$(VENV) VCAN_VM_TIMEOUT=$${VCAN_VM_TIMEOUT:-480} \
+	  bash scripts/vcan_vm_test.sh 2>&1 | cat; vm=$$?; \
+	  $(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
+	  [ $$vm = 0 ] || [ $$rc != 0 ] || rc=1; exit $$rc
 
 # The can_bridge tests on socketcan/vcan0: here where the kernel has vcan, else in a
 # QEMU guest (the script installs qemu-system-x86, linux-image-amd64, busybox-static

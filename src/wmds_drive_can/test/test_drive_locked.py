@@ -30,9 +30,12 @@ def test_latched_errors_are_cleared_while_locked_and_not_more_often_than_the_ret
     assert [f.data for f in later] == [clear]
 
 
-def test_nothing_is_cleared_without_latched_errors() -> None:
+def test_nothing_is_cleared_without_a_latched_can_timeout() -> None:
     ctl, t = _locked_controller()
     clear = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
+    peak_current = [Feedback() for _ in range(6)]
+    peak_current[1].apply(Reg.ERRORS, 1 << 9, t)   # a real fault stays latched
     for k in range(10):
-        frames = ctl.tick(t + 0.1 * k, True, [Feedback() for _ in range(6)])
-        assert all(f.data != clear for f in frames)
+        for feedback in ([Feedback() for _ in range(6)], peak_current):
+            frames = ctl.tick(t + 0.1 * k, True, feedback)
+            assert all(f.data != clear for f in frames)

@@ -654,17 +654,19 @@ class DriveController:
         return []
 
     def _clear_latched(self, t: float) -> list[Frame]:
-        """While locked, clear latched error bits (8E 00 00, allowed only while locked).
+        """While locked, clear a latched CAN time-out (8E 00 00, allowed only while locked).
 
-        A fault that has gone (a CAN time-out latched during a stall while the base
-        stood) would otherwise keep the bridge in ERROR and the watchdog from ever
-        arming; a fault that persists comes back at the inverter's next status.
-        At most once per ``enable_retry_interval``.
+        Only the bus-timeout bit, which the bridge's own stall causes (a gap in the
+        zero-torque stream while the base stands): it would otherwise keep the bridge
+        in ERROR and the watchdog from ever arming. Every other error stays latched
+        until the enable sequence (after an explicit arm) clears it. At most once per
+        ``enable_retry_interval``.
         """
         if t < self._clear_next:
             return []
+        timeout_bit = int(bamocar.ErrorFlag.BUS_TIMEOUT)
         latched = [inv for inv, fb in zip(self.inv.inverters, self._feedback, strict=True)
-                   if (fb.get(Reg.ERRORS) or 0) & 0xFFFF]
+                   if (fb.get(Reg.ERRORS) or 0) & 0xFFFF == timeout_bit]
         if not latched:
             return []
         self._clear_next = t + self.cfg['enable_retry_interval']

@@ -4,6 +4,9 @@
 # SI units; angles in rad (degrees in comments only).
 /**:
   ros__parameters:
+    # --- scheduling (wmds_common.realtime): SCHED_FIFO priority of each node's process,
+    # 0 = normal; the control chain 30, the bus nodes 35, the watchdog 40, the recorder 25 ---
+    sched_priority: 30
     # --- base (method.md §5) ---
     mass: 1786.0                 # m [kg]
     cg_height: 0.58            # h_CG [m]
@@ -38,6 +41,7 @@
 
 recorder:
   ros__parameters:
+    sched_priority: 25        # SCHED_FIFO (see /**)
     path: ''                  # '' = out/session-<UTC time>.mcap; `wmds run --record` sets it
     discovery_period: 0.5     # graph scan for new topics [s]
     poll_period: 0.01         # waiting messages taken from the subscriptions [s]
@@ -50,6 +54,7 @@ recorder:
 
 watchdog:
   ros__parameters:
+    sched_priority: 40        # SCHED_FIFO (see /**)
     # Permitted workspace: simple polygon x1, y1, x2, y2, ... in the odom frame [m]
     # (origin = start position of the base). A 200 m x 200 m test track around the
     # start, large enough for the 8-track (12.2 m/s, R = 25 m) wherever it heads;
@@ -132,6 +137,7 @@ mca:
 
 plant:
   ros__parameters:
+    sched_priority: 35        # SCHED_FIFO (see /**)
     # simulated plant (wmds_sim, src/wmds_sim/README.md); the vehicle, CAN, inverter
     # and relay values come from the '/**' section above
     tire_set: press_on_band       # the prototype's press-on band tires
@@ -155,6 +161,7 @@ plant:
 
 can_bridge:
   ros__parameters:
+    sched_priority: 35        # SCHED_FIFO (see /**)
     # BAMOCAR-D3 bridge (src/wmds_drive_can/README.md); ids, scalings in '/**'
     min_rate: 200.0                # setpoints repeated at least this often [Hz]
     cmd_timeout: 0.05              # wheel_cmd older (from its stamp): zero torque, ERROR [s]

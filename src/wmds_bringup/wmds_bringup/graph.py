@@ -607,12 +607,16 @@ class GraphRunner:
                     else ''))
 
     def shutdown(self) -> None:
-        """Stop every node in STOP_ORDER; trip the watchdog after the chain is stopped."""
-        tripped = False
+        """Trip the watchdog on request, then stop every node in STOP_ORDER.
+
+        The trip comes first, while the chain still runs: /safety/stop makes the
+        bridge command zero torque and lock the inverters, and the relay opens (the
+        pads hold the base). Stopping vehicle_input first would end the chain's
+        heartbeats and make the watchdog trip on its own, with an ERROR naming a
+        node that did nothing wrong.
+        """
+        self._trip_for_shutdown()
         for name in self.plan.stop_order():
-            if name in ('can_bridge', 'watchdog', 'plant', 'recorder') and not tripped:
-                tripped = True
-                self._trip_for_shutdown()
             proc = self.processes.get(name)
             if proc is None:
                 continue

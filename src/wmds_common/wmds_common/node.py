@@ -16,6 +16,7 @@ from __future__ import annotations
 import array
 from collections.abc import Callable, Iterable, Sequence
 import math
+import os
 import sys
 import time
 from typing import Any
@@ -24,17 +25,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 
 from .core.params import ConfigError, ParamSpec, validate_value, validate_values
+from .executor import StreamExecutor
+from .realtime import apply_sched_priority
 from .topics import DIAGNOSTICS, HEARTBEAT, STREAM_QOS
 
-__all__ = ['Health', 'WmdsNode', 'declare_parameters', 'run_node', 'OK', 'WARN', 'ERROR', 'STALE']
+__all__ = ['Health', 'NODE_SPECS', 'WmdsNode', 'declare_parameters', 'make_executor',
+           'run_node', 'OK', 'WARN', 'ERROR', 'STALE']
 
 #: Diagnostic levels as ints (the message field is a byte).
 OK = DiagnosticStatus.OK[0]
@@ -233,6 +238,15 @@ def _plain(value: Any) -> Any:
     return list(value) if isinstance(value, array.array) else value
 
 
+#: Parameters every node has.
+NODE_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('sched_priority', 'int',
+              "SCHED_FIFO priority of every thread of the node's process, 1 (low) to 98; "
+              '0 = the normal time-sharing scheduler (wmds_common.realtime)',
+              default=0, lower=0, upper=98, read_only=True),
+)
+
+
 class WmdsNode(Node):
     """Base of the graph's nodes: parameters from a spec table, and a :class:`Health`.
 
@@ -248,9 +262,13 @@ class WmdsNode(Node):
 
     def __init__(self, name: str, specs: Sequence[ParamSpec], **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        specs = tuple(specs) + tuple(s for s in NODE_SPECS if s not in specs)
         self.specs = {spec.name: spec for spec in specs}
         self.params = declare_parameters(self, specs)
         self.health = Health(self)
+        refused = apply_sched_priority(self.params['sched_priority'])
+        if refused:
+            self.health.warn('sched_priority', refused)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._closed = False
@@ -293,6 +311,21 @@ class WmdsNode(Node):
                 self.destroy_node()
 
 
+def make_executor(context: Context | None = None) -> SingleThreadedExecutor:
+    """Return the executor a node spins in: :class:`StreamExecutor` by default.
+
+    ``WMDS_EXECUTOR=stock`` in the environment selects rclpy's own
+    :class:`~rclpy.executors.SingleThreadedExecutor` instead (for comparison in
+    ``wmds bench``, or to rule the executor out when chasing a problem).
+    """
+    choice = os.environ.get('WMDS_EXECUTOR', 'stream')
+    if choice == 'stock':
+        return SingleThreadedExecutor(context=context)
+    if choice != 'stream':
+        raise ValueError(f'WMDS_EXECUTOR = {choice!r}, must be stream or stock')
+    return StreamExecutor(context=context)
+
+
 def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
              name: str = 'wmds') -> int:
     """Run one node until SIGINT/SIGTERM; return the process exit code.
@@ -306,7 +339,7 @@ def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        rclpy.spin(node, executor=make_executor())
     except ConfigError as exc:
         logger = rclpy.logging.get_logger(name)
         for problem in exc.problems:

@@ -1,0 +1,155 @@
+"""StreamExecutor against real rclpy and DDS.
+
+Every message once and in order, timers on schedule and never called twice,
+services and parameter services answered.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import os
+import threading
+import time
+from typing import Any
+
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from wmds_common.executor import StreamExecutor
+from wmds_common.node import make_executor
+from wmds_common.topics import STREAM_QOS
+
+pytestmark = pytest.mark.graph
+
+
+class _Subject:
+    """A node on its own context, spun by a StreamExecutor in a thread."""
+
+    def __init__(self, domain_id: int, timer_period: float = 0.02) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('executor_subject', context=self.context)
+        self.node.declare_parameter('gain', 1.0)
+        self.received: list[int] = []
+        self.timer_calls: list[float] = []
+        self.triggers = 0
+        self.echo = self.node.create_publisher(Header, 'echo', STREAM_QOS)
+        self.node.create_subscription(Header, 'ping', self._on_ping, STREAM_QOS)
+        self.node.create_timer(timer_period, self._on_timer)
+        self.node.create_service(Trigger, 'poke', self._on_poke)
+        self.executor = StreamExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.errors: list[BaseException] = []
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.1)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            if self.context.ok():
+                self.errors.append(exc)
+
+    def _on_ping(self, msg: Header) -> None:
+        self.received.append(int(msg.frame_id))
+        self.echo.publish(msg)
+
+    def _on_timer(self) -> None:
+        self.timer_calls.append(time.monotonic())
+
+    def _on_poke(self, request: Any, response: Any) -> Any:
+        self.triggers += 1
+        response.success = True
+        response.message = f'poked {self.triggers}'
+        return response
+
+    def close(self) -> None:
+        rclpy.shutdown(context=self.context)
+        self.thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def subject(ros_domain: int) -> Iterator[_Subject]:
+    s = _Subject(ros_domain)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def test_every_message_is_delivered_once_and_in_order(subject: _Subject, probe: Any) -> None:
+    probe.subscribe('echo', Header)
+    pub = probe.publisher('ping', Header)
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, timeout=20.0)
+    for i in range(300):
+        pub.publish(Header(frame_id=str(i)))
+        time.sleep(0.002)
+    probe.wait_for(lambda: len(subject.received) >= 300, timeout=30.0)
+    time.sleep(0.3)  # a duplicate would arrive now
+    assert subject.received == list(range(300))
+    echoed = probe.wait_for(lambda: len(probe.messages('echo')) >= 300 and probe.messages('echo'),
+                            timeout=20.0)
+    assert [int(m.frame_id) for m in echoed] == list(range(300))
+    assert not subject.errors
+
+
+def test_timer_runs_on_schedule_and_never_twice_in_a_period(subject: _Subject) -> None:
+    # Over two seconds the stock path takes several turns (service_period 0.2 s); a
+    # timer entry left in its ready list would run a second, early time.
+    time.sleep(2.0)
+    calls = list(subject.timer_calls)
+    assert len(calls) > 20, 'a 50 Hz timer should have run many times in 2 s'
+    gaps = [b - a for a, b in zip(calls, calls[1:], strict=False)]
+    assert min(gaps) > 0.5 * 0.02, f'timer called twice within a period: {min(gaps):.4f} s'
+    assert not subject.errors
+
+
+def test_services_and_parameter_services_are_answered(subject: _Subject, probe: Any) -> None:
+    first = probe.call(Trigger, 'poke', timeout=20.0)
+    second = probe.call(Trigger, 'poke', timeout=20.0)
+    assert (first.success, first.message, second.message) == (True, 'poked 1', 'poked 2')
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.5)
+    set_req = SetParameters.Request(parameters=[ParameterMsg(name='gain', value=value)])
+    result = probe.call(SetParameters, '/executor_subject/set_parameters', set_req, timeout=20.0)
+    assert result.results[0].successful
+    got = probe.call(GetParameters, '/executor_subject/get_parameters',
+                     GetParameters.Request(names=['gain']), timeout=20.0)
+    assert got.values[0].double_value == 2.5
+    assert subject.node.get_parameter('gain').value == 2.5
+    assert not subject.errors
+
+
+def test_shutdown_of_the_context_ends_the_spin(ros_domain: int) -> None:
+    s = _Subject(ros_domain)
+    time.sleep(0.3)
+    s.close()
+    assert not s.thread.is_alive()
+    assert not s.errors
+
+
+def test_make_executor_follows_the_environment(monkeypatch: pytest.MonkeyPatch,
+                                               ros_domain: int) -> None:
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        monkeypatch.setenv('WMDS_EXECUTOR', 'stock')
+        stock = make_executor(context)
+        assert type(stock).__name__ == 'SingleThreadedExecutor'
+        monkeypatch.setenv('WMDS_EXECUTOR', 'stream')
+        assert isinstance(make_executor(context), StreamExecutor)
+        monkeypatch.setenv('WMDS_EXECUTOR', 'events')
+        with pytest.raises(ValueError, match='WMDS_EXECUTOR'):
+            make_executor(context)
+        monkeypatch.delenv('WMDS_EXECUTOR')
+        assert os.environ.get('WMDS_EXECUTOR') is None
+        assert isinstance(make_executor(context), StreamExecutor)
+    finally:
+        rclpy.shutdown(context=context)

@@ -1,0 +1,147 @@
+"""A single-threaded executor with a cheap path for the control loop's callbacks.
+
+rclpy's :class:`~rclpy.executors.SingleThreadedExecutor` rebuilds its wait set in
+Python on every wake-up (every subscription, timer, service, guard condition and
+QoS-event waitable of the node, each entered as a context manager) and wraps every
+callback in a coroutine and a :class:`~rclpy.task.Task`. On this project's machines
+that costs about 0.35 ms of CPU per callback, which at the graph's rates (200 Hz
+streams, seven heartbeats at 100 Hz into the watchdog) was most of each node's CPU
+and, on two cores, the cause of the scheduling gaps that tripped the watchdog.
+
+:class:`StreamExecutor` keeps the stock executor for everything rare (parameter
+services, QoS events, guard conditions, clients) and runs the frequent part itself:
+one wait set holding the subscriptions, timers, services and the executor's own
+guard conditions, reused across wake-ups, and every ready callback called directly.
+Every ``service_period`` it hands one non-blocking turn to the stock path, for
+what remains (QoS-event handlers, the node's guard conditions, clients; their
+latency grows to at most ``service_period``). A node sees rclpy's public API
+only; the executor uses the wait-set calls the stock executor itself makes.
+
+The cheap path assumes what every WMDS node does: one node, the default callback
+group, plain (not ``async``) callbacks, and entities created in the constructor
+(an entity created or destroyed later is picked up, because the wait set is rebuilt
+when the node's entity lists change).
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.executors import ExternalShutdownException, ShutdownException, \
+    SingleThreadedExecutor, TimeoutException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+
+__all__ = ['StreamExecutor']
+
+
+class StreamExecutor(SingleThreadedExecutor):
+    """Single-threaded executor that dispatches subscriptions and timers directly.
+
+    Parameters
+    ----------
+    context
+        The rclpy context (default: the global one).
+    service_period
+        Period of the stock executor's turn for clients, guard conditions and
+        QoS events [s].
+    """
+
+    def __init__(self, *, context=None, service_period: float = 0.2) -> None:
+        super().__init__(context=context)
+        self._service_period = service_period
+        self._next_service_turn = 0.0
+        self._fast_key: tuple | None = None  # ids of the entities in the wait set
+        self._fast_wait_set = None
+        self._fast_subs: list = []
+        self._fast_timers: list = []
+        self._fast_services: list = []
+
+    def _fast_entities(self) -> None:
+        """Rebuild the wait set when the node's subscriptions or timers changed."""
+        nodes = self.get_nodes()
+        subs = [s for n in nodes for s in n.subscriptions]
+        timers = [t for n in nodes for t in n.timers]
+        services = [s for n in nodes for s in n.services]
+        key = (tuple(map(id, subs)), tuple(map(id, timers)), tuple(map(id, services)))
+        if key == self._fast_key:
+            return
+        self._fast_key = key
+        self._fast_subs = [(s.handle, s) for s in subs]
+        self._fast_timers = [(t.handle, t) for t in timers]
+        self._fast_services = [(s.handle, s) for s in services]
+        self._fast_wait_set = _rclpy.WaitSet(
+            len(subs), 2, len(timers), 0, len(services), 0, self._context.handle)
+
+    def _service_turn(self, max_callbacks: int = 100) -> None:
+        """Let the stock path run what is ready now, to the end of its ready list.
+
+        Draining the stock executor's generator matters: an entry left in it would
+        run later, and a timer's entry calls the timer even when it is not due.
+        """
+        for _ in range(max_callbacks):
+            try:
+                handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=0)
+            except (ShutdownException, TimeoutException):
+                return
+            handler()
+            exception = handler.exception()
+            if exception is not None:
+                raise exception
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait for the subscriptions and timers, then run every ready callback.
+
+        Parameters
+        ----------
+        timeout_sec
+            Maximum time to wait [s]; ``None`` or negative waits for ever (the
+            service turn bounds it to ``service_period``), 0 does not wait.
+        """
+        now = time.monotonic()
+        if now >= self._next_service_turn:
+            self._next_service_turn = now + self._service_period
+            self._service_turn()
+            return
+        self._fast_entities()
+        wait_set = self._fast_wait_set
+        budget = self._next_service_turn - now
+        if timeout_sec is not None and 0 <= timeout_sec < budget:
+            budget = timeout_sec
+        wait_set.clear_entities()
+        for handle, _ in self._fast_subs:
+            wait_set.add_subscription(handle)
+        for handle, _ in self._fast_timers:
+            wait_set.add_timer(handle)
+        for handle, _ in self._fast_services:
+            wait_set.add_service(handle)
+        wait_set.add_guard_condition(self._guard.handle)
+        wait_set.add_guard_condition(self._sigint_gc.handle)
+        with self._context.handle:
+            wait_set.wait(int(budget * 1e9))
+        if self._is_shutdown:
+            raise ShutdownException()
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        timers_ready = wait_set.get_ready_entities('timer')
+        subs_ready = wait_set.get_ready_entities('subscription')
+        for handle, timer in self._fast_timers:
+            if handle.pointer in timers_ready and handle.is_timer_ready():
+                handle.call_timer()
+                timer.callback()
+        for handle, sub in self._fast_subs:
+            if handle.pointer in subs_ready:
+                taken = handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    continue
+                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    sub.callback(taken[0])
+                else:
+                    sub.callback(*taken)
+        if self._fast_services:
+            services_ready = wait_set.get_ready_entities('service')
+            for handle, srv in self._fast_services:
+                if handle.pointer in services_ready:
+                    request, header = handle.service_take_request(srv.srv_type.Request)
+                    if header is not None:
+                        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)

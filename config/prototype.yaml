@@ -5,7 +5,7 @@
 /**:
   ros__parameters:
     # --- scheduling (wmds_common.realtime): SCHED_FIFO priority of each node's process,
-    # 0 = normal; the control chain 30, the bus nodes 35, the watchdog 40, the recorder 25 ---
+    # 0 = normal; the control chain and the recorder 30, the bus nodes 35, the watchdog 40 ---
     sched_priority: 30
     # --- base (method.md §5) ---
     mass: 1302.0                 # m [kg]
@@ -41,7 +41,7 @@
 
 recorder:
   ros__parameters:
-    sched_priority: 25        # SCHED_FIFO (see /**)
+    sched_priority: 30        # SCHED_FIFO (see /**)
     path: ''                  # '' = out/session-<UTC time>.mcap; `wmds run --record` sets it
     discovery_period: 0.5     # graph scan for new topics [s]
     poll_period: 0.01         # waiting messages taken from the subscriptions [s]

@@ -529,7 +529,16 @@ class GraphRunner:
                    10.0, 'ARMED on /safety/state')
         self._wait(lambda: monitor.relay_closed is True, 10.0,
                    'the clamp relay to close (/safety/relay_closed)')
-        self.say('ARMED, relay closed')
+        if 'can_bridge' not in self.processes:
+            self.say('ARMED, relay closed')
+            return
+        # The bridge runs the enable sequence once /safety/stop is false; a manoeuvre
+        # started before it ends would lose its first half second of torque.
+        self._wait(lambda: bool(monitor.inverters_enabled())
+                   and all(monitor.inverters_enabled() or ()),
+                   10.0, 'the inverters to be enabled (/drive/status)',
+                   lambda: f'enabled: {monitor.inverters_enabled()}')
+        self.say('ARMED, relay closed, inverters enabled')
 
     def play(self, duration: float, done_timeout: float | None, wait_done: bool = True,
              on_playing: Callable[[], None] | None = None) -> None:

@@ -30,6 +30,24 @@ def _isolate_multicast_group(bus: can.BusABC) -> None:
             pass  # an old kernel: groups may cross-talk, nothing else changes
 
 
+#: Receive buffer of a udp_multicast socket [bytes] (the kernel caps it at
+#: net.core.rmem_max). Every bus also receives its own frames: six inverters' cyclic
+#: replies plus 200 Hz setpoints are about 3000 datagrams/s, and the 208 KiB default
+#: (about 270 datagrams) overflowed during a 0.1 s stall of a loaded process: frames
+#: dropped silently (UDP RcvbufErrors), an enable sequence failed for a lost reply.
+_UDP_RCVBUF = 4 * 1024 * 1024
+
+
+def _enlarge_receive_buffer(bus: can.BusABC) -> None:
+    """Give a udp_multicast bus a receive buffer for seconds of traffic, not 0.1 s."""
+    sock = getattr(getattr(bus, '_multicast', None), '_socket', None)
+    if isinstance(sock, socket.socket):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF)
+        except OSError:
+            pass  # the default buffer: frames may be lost under load, nothing else changes
+
+
 def describe_bus(params: Mapping[str, Any]) -> str:
     """``'udp_multicast:239.74.163.2'`` for logs and error messages."""
     return f"{params['can_interface']}:{params['can_channel']}"
@@ -55,4 +73,5 @@ def open_bus(params: Mapping[str, Any], **kwargs: Any) -> can.BusABC:
             f'cannot open CAN bus {describe_bus(params)}: {exc}') from exc
     if interface == 'udp_multicast':
         _isolate_multicast_group(bus)
+        _enlarge_receive_buffer(bus)
     return bus

@@ -358,18 +358,23 @@ class WatchdogNode(WmdsNode):
 
     def _srv_arm(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
+        return self._checked_transition(SafetyEvent.ARM, 'arm', 'ARMED', response)
+
+    def _checked_transition(self, event: SafetyEvent, verb: str, reached: str,
+                            response: Trigger.Response) -> Trigger.Response:
+        """Send ``event`` with the supervisor's readiness; refusals go to the response."""
         t = time.monotonic()
         findings = self.supervisor.evaluate(t, self.machine.state, self.state_since)
         self.findings = findings
         try:
-            self.machine.send(SafetyEvent.ARM, self.supervisor.readiness(findings, t), t=t)
+            self.machine.send(event, self.supervisor.readiness(findings, t), t=t)
         except EventRefusedError as exc:
             response.success = False
-            response.message = f'arm refused: {exc}'
+            response.message = f'{verb} refused: {exc}'
             self.get_logger().warning(response.message)
             return response
         response.success = True
-        response.message = 'ARMED'
+        response.message = reached
         return response
 
     def _srv_trip(self, request: Trigger.Request, response: Trigger.Response
@@ -385,19 +390,7 @@ class WatchdogNode(WmdsNode):
 
     def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
-        t = time.monotonic()
-        findings = self.supervisor.evaluate(t, self.machine.state, self.state_since)
-        self.findings = findings
-        try:
-            self.machine.send(SafetyEvent.RESET, self.supervisor.readiness(findings, t), t=t)
-        except EventRefusedError as exc:
-            response.success = False
-            response.message = f'reset refused: {exc}'
-            self.get_logger().warning(response.message)
-            return response
-        response.success = True
-        response.message = 'DISARMED'
-        return response
+        return self._checked_transition(SafetyEvent.RESET, 'reset', 'DISARMED', response)
 
     # ---------------------------------------------------------------- shutdown
 

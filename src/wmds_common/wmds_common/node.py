@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import array
 from collections.abc import Callable, Iterable, Sequence
+import gc
 import math
 import os
 import sys
@@ -339,6 +340,11 @@ def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
     code = 0
     try:
         node = factory()
+        # What the imports and the constructor made lives as long as the process: out of
+        # the collector's sight, a full collection no longer walks some 50 000 objects
+        # (20-50 ms with every thread of the node stopped, against 50 ms time-outs).
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node, executor=make_executor())
     except ConfigError as exc:
         logger = rclpy.logging.get_logger(name)

@@ -27,19 +27,32 @@ def _isolate_multicast_group(bus: can.BusABC) -> None:
         try:
             sock.setsockopt(level, option, 0)
         except OSError:
-            pass  # an old kernel: groups may cross-talk, nothing else changes
+            return  # an old kernel: groups may cross-talk, nothing else changes
+        # Between the bind (in can.Bus) and this option, datagrams of every group on
+        # the port were delivered: drop what is queued (another graph's frames were
+        # seen; a bus opened mid-traffic misses earlier frames anyway).
+        sock.setblocking(False)
+        try:
+            while True:
+                sock.recv(65536)
+        except OSError:
+            pass   # empty (BlockingIOError)
+        finally:
+            sock.setblocking(True)
 
 
-#: Receive buffer of a udp_multicast socket [bytes] (the kernel caps it at
-#: net.core.rmem_max). Every bus also receives its own frames: six inverters' cyclic
-#: replies plus 200 Hz setpoints are about 3000 datagrams/s, and the 208 KiB default
-#: (about 270 datagrams) overflowed during a 0.1 s stall of a loaded process: frames
-#: dropped silently (UDP RcvbufErrors), an enable sequence failed for a lost reply.
-_UDP_RCVBUF = 4 * 1024 * 1024
+#: Receive buffer asked for a udp_multicast socket [bytes] (the kernel doubles it and
+#: caps it at net.core.rmem_max). Every bus also receives its own frames: six
+#: inverters' cyclic replies plus the bridge's setpoints are about 3500 datagrams/s,
+#: and the 208 KiB default (some 200 datagrams, 60 ms) overflowed during a stall of a
+#: loaded process: frames dropped silently (UDP RcvbufErrors), an enable sequence
+#: failed for a lost reply. 1 MiB rides out about 0.3 s; much more only turns an
+#: overloaded receiver's drops into seconds of backlog (replies that come too late).
+_UDP_RCVBUF = 512 * 1024
 
 
 def _enlarge_receive_buffer(bus: can.BusABC) -> None:
-    """Give a udp_multicast bus a receive buffer for seconds of traffic, not 0.1 s."""
+    """Give a udp_multicast bus a receive buffer for 0.3 s of traffic, not 60 ms."""
     sock = getattr(getattr(bus, '_multicast', None), '_socket', None)
     if isinstance(sock, socket.socket):
         try:

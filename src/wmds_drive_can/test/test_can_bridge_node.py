@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 import subprocess
 import threading
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,7 +39,46 @@ PROFILE = load_profile('prototype').for_node('can_bridge')
 RX = list(PROFILE['inverter_rx_ids'])
 TX = list(PROFILE['inverter_tx_ids'])
 FEEDBACK = [0x30, 0x6D, 0xA0, 0x20, 0x40, 0x8F, 0xEB, 0x49]
-TIMEOUT_MS = PROFILE['inverter_can_timeout_ms']
+
+#: Slow machines (the VM under software emulation) stretch every wait by this factor.
+SCALE = float(os.environ.get('WMDS_TEST_TIMEOUT_SCALE', '1'))
+
+
+def _stretched(scale: float) -> dict[str, Any]:
+    """The bridge's rates and real-time limits for a machine ``scale`` times slower.
+
+    Empty at scale 1 (the profile as it is). In the QEMU guest (software emulation,
+    about 25 times slower than this machine) the profile's 200 Hz repeats, 20 ms
+    cyclic replies and 50 ms time-outs cannot be kept by the bridge nor by the
+    responder: the rates are divided and the time-outs multiplied by ``scale``, and
+    the bridge runs without SCHED_FIFO (one real-time process would starve the
+    responder on the guest's two emulated CPUs). The code paths are the same; the
+    profile's timing itself is proven on the host, on ``udp_multicast``.
+    """
+    if scale <= 1.0:
+        return {}
+    profile = PROFILE
+    return {
+        'sched_priority': 0,
+        'min_rate': max(10.0, profile['min_rate'] / scale),
+        'inverter_can_timeout_ms': int(profile['inverter_can_timeout_ms'] * scale),
+        'cmd_timeout': min(1.0, profile['cmd_timeout'] * scale),   # its upper bound
+        'reply_timeout': profile['reply_timeout'] * scale,
+        'startup_grace': profile['startup_grace'] * scale,
+        'enable_reply_timeout': profile['enable_reply_timeout'] * scale,
+        'enable_confirm_timeout': profile['enable_confirm_timeout'] * scale,
+        'feedback_periods_ms': [min(254, int(p * scale))
+                                for p in profile['feedback_periods_ms']],
+        'poll_period': profile['poll_period'] * scale,
+        'status_rate': max(1.0, profile['status_rate'] / scale),
+        'joint_state_rate': max(1.0, profile['joint_state_rate'] / scale),
+    }
+
+
+STRETCHED = _stretched(SCALE)
+TIMING = {**PROFILE, **STRETCHED}
+TIMEOUT_MS = TIMING['inverter_can_timeout_ms']
+PERIODS = list(TIMING['feedback_periods_ms'])
 TORQUES = (100.0, -200.0, 300.0)
 STEER = (0.1, 0.2, -0.3)
 
@@ -78,11 +118,11 @@ def responder(bus: dict[str, Any]) -> Iterator[Responder]:
 def _bridge(bus: dict[str, Any], env: dict[str, str], profile: str, **extra: Any
             ) -> NodeProcess:
     return NodeProcess('wmds_drive_can', 'can_bridge', [profile],
-                       overrides={**bus, **extra}, env=env).start()
+                       overrides={**STRETCHED, **bus, **extra}, env=env).start()
 
 
 class CommandStream:
-    """Publish wheel_cmd at 100 Hz from a thread, with fresh stamps."""
+    """Publish wheel_cmd at 100 Hz (divided by SCALE) from a thread, with fresh stamps."""
 
     def __init__(self, probe: Probe) -> None:
         self.pub = probe.publisher(WHEEL_CMD, JointState)
@@ -94,7 +134,7 @@ class CommandStream:
         self._thread.start()
 
     def _run(self) -> None:
-        while not self._stop.wait(0.01):
+        while not self._stop.wait(0.01 * max(1.0, SCALE)):
             msg = JointState(name=list(WHEEL_JOINTS))
             msg.header.stamp = self.probe.node.get_clock().now().to_msg()
             if self.stamp_offset:
@@ -135,10 +175,6 @@ def _index_after(frames: list[tuple[float, bytes]], data: bytes, start: int = 0)
     return -1
 
 
-#: Slow machines (the VM under software emulation) stretch every wait by this factor.
-SCALE = float(os.environ.get('WMDS_TEST_TIMEOUT_SCALE', '1'))
-
-
 def _wait(condition: Any, timeout: float = 20.0) -> Any:
     return Probe.wait_for(condition, timeout * SCALE)
 
@@ -167,8 +203,7 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
         for i in range(6):
             got = [d for _, d in responder.frames(i) if d != ZERO and d not in POLLS][:10]
             expected = [LOCK] + [bamocar.encode_read_request(reg, period) for reg, period in
-                                 zip(FEEDBACK, [20, 20, 20, 100, 20, 20, 100, 200],
-                                     strict=True)] + [SET_TIMEOUT]
+                                 zip(FEEDBACK, PERIODS, strict=True)] + [SET_TIMEOUT]
             assert got == expected, f'inverter {i}: start-up frames {[g.hex() for g in got]}'
         assert _wait(lambda: all(responder.frames(i)[-1][1] == ZERO for i in range(6)))
         # Until /safety/stop arrives the bridge stays locked (stop is taken as true).
@@ -186,9 +221,13 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
             config = [d for d in frames[start:] if d[0] != Reg.TORQUE_SETPOINT and d not in POLLS]
             # A read may be repeated (reply late on a loaded machine): collapse repeats.
             config = [d for k, d in enumerate(config) if k == 0 or d != config[k - 1]]
-            assert config[:6] == [bamocar.encode_read_request(Reg.BTB_READY, 0), LOCK,
-                                  bamocar.encode_read_request(Reg.RUN_INPUT, 0), CLEAR,
-                                  SET_TIMEOUT, ENABLE], [c.hex() for c in config[:8]]
+            # The sequence that enabled: a first try may have failed on a loaded machine
+            # (no reply within enable_reply_timeout: disabled, retried; logged).
+            last = config.index(ENABLE)
+            assert config[max(0, last - 5):last + 1] == [
+                bamocar.encode_read_request(Reg.BTB_READY, 0), LOCK,
+                bamocar.encode_read_request(Reg.RUN_INPUT, 0), CLEAR, SET_TIMEOUT, ENABLE], (
+                [c.hex() for c in config[:last + 1]], bridge.output())
             # The first setpoint follows the enable at once.
             k = frames.index(ENABLE, start)
             assert _wait(lambda i=i, k=k: len(responder.frames(i)) > k + 1)
@@ -203,22 +242,31 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
         # Setpoints stream; the status says enabled; joint states follow the emulation.
         assert _wait(lambda: all(_values(s)['enabled'] == 'true' and s.level == b'\x00'
                                  for s in _statuses(probe).values())), _statuses(probe)
-        assert _wait(lambda: joints and abs(joints[-1].position[3] - STEER[0]) < 1e-4)
-        assert joints[-1].effort[0] == pytest.approx(TORQUES[0], abs=0.05)
+        # Steer 1's position (0x6D of one inverter) and traction 1's torque (0xA0 of
+        # another, requested in another start-up slot) come in different replies: a
+        # joint state may carry the new angle before the new torque. Wait for both.
+        assert _wait(lambda: joints and abs(joints[-1].position[3] - STEER[0]) < 1e-4
+                     and abs(joints[-1].effort[0] - TORQUES[0]) < 0.05), (
+            joints[-1] if joints else None)
         assert list(joints[-1].name) == list(WHEEL_JOINTS)
 
         # The command stream stops: traction torque to zero, ERROR, setpoints still repeated.
         stream.stop()
+        # A wheel_cmd published before the stop may still arrive, fresh (stamp younger
+        # than cmd_timeout), and be followed: only frames sent from cmd_timeout after
+        # the stop on are bound to be zero torque (the responder keeps kernel times).
+        quiet = time.time() + TIMING['cmd_timeout']
         n_diag = len(probe.messages(DIAGNOSTICS))
         assert _wait(lambda: any('cmd_stale' in s.message or 'wheel_cmd' in s.message
                                  for s in _bridge_diag(probe, n_diag) if s.level == b'\x02'))
         assert _wait(lambda: responder.frames(0)[-1][1] == ZERO)
-        n0 = len(responder.frames(0))
-        assert _wait(lambda: len(responder.frames(0)) > n0 + 20)
-        window = responder.frames(0)[n0:]
+        assert _wait(lambda: len([t for t, _ in responder.frames(0) if t > quiet]) > 20)
+        window = [(t, d) for t, d in responder.frames(0) if t > quiet]
         rate = (len(window) - 1) / (window[-1][0] - window[0][0])
-        print(f'setpoint repeat rate without wheel_cmd: {rate:.0f} Hz (min_rate 200 Hz)')
-        assert all(d == ZERO for _, d in window if d not in POLLS)
+        print(f'setpoint repeat rate without wheel_cmd: {rate:.0f} Hz '
+              f'(min_rate {TIMING["min_rate"]:g} Hz)')
+        assert all(d == ZERO for _, d in window if d not in POLLS), (
+            [d.hex() for _, d in window if d != ZERO], bridge.output())
         assert responder.frames(3)[-1][1] == _setpoint(3)   # steer holds its last angle
 
         # /safety/stop true: torque 0, then lock.
@@ -296,7 +344,7 @@ def test_stale_command_stamp_gives_zero_torque_and_error(
         probe.publisher(SAFETY_STOP, Bool, LATCHED_QOS).publish(Bool(data=False))
         assert _wait(lambda: all(d.enabled for d in responder.devices)), bridge.output()
         assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
-        stream.stamp_offset = 0.2      # the stamps are 200 ms old on arrival
+        stream.stamp_offset = 4.0 * TIMING['cmd_timeout']   # stale on arrival (200 ms)
         assert _wait(lambda: any(s.level == b'\x02' and 'on arrival' in s.message
                                  for s in _bridge_diag(probe)))
         assert _wait(lambda: responder.frames(2)[-1][1] == ZERO)

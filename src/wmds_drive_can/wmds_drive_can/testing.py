@@ -99,12 +99,19 @@ class Responder:
     def _run(self) -> None:
         while not self._stop.is_set():
             msg = self.bus.recv(timeout=0.002)
-            t = time.monotonic()
-            if msg is not None:
+            # Everything queued first, then one pass over the cyclic replies (not one
+            # per frame: the bus brings ~3500 frames/s, its own replies included).
+            for n in range(500):
+                if msg is None:
+                    break
                 try:
-                    self._handle(msg, t)
+                    # The kernel's receive time: this thread may be late on a loaded
+                    # machine, and a test compares the times with the sender's.
+                    self._handle(msg, msg.timestamp or time.time())
                 except (bamocar.CodecError, can.CanError):
                     pass
+                msg = self.bus.recv(timeout=0.0) if n < 499 else None
+            t = time.time()
             for dev in self.devices:
                 for reg, slot in list(dev.cyclic.items()):
                     if t >= slot[1]:
@@ -120,7 +127,7 @@ class Responder:
                                   **kwargs))
 
     def frames(self, index: int) -> list[tuple[float, bytes]]:
-        """What inverter ``index`` received so far: (monotonic time, data)."""
+        """What inverter ``index`` received so far: (receive time [s, time.time() base], data)."""
         with self._lock:
             return list(self.devices[index].frames)
 

@@ -36,6 +36,7 @@
     relay_timeout_ms: 50.0
     relay_rearm_frames: 10
     relay_keepalive_period_ms: 20.0
+    brake_reset_delay: 0.5       # lifting brake: relay closed at rest -> the wheels carry the base again [s] (plant; wmds run waits for it)
 
 # Node sections follow (each package owns its node's section).
 
@@ -149,7 +150,6 @@ plant:
     steer_speed_gain: 400.0       # speed loop gain [1/s]
     release_delay: 0.02           # relay open -> pads carry the base [s]
     pad_friction: 0.7             # μ_pad (method.md §6: 0.7-1.0) [-]
-    brake_reset_delay: 0.5        # relay closed at rest -> wheels carry again [s]
     start_on_pads: true           # power-up with the relay open: the base sits on its pads
     bus_voltage: 532.8            # DC bus, 144 Li-Po cells nominal [V]
     boot_can_timeout_ms: 65535    # 0xD0 before the bridge writes it: off

@@ -529,16 +529,23 @@ class GraphRunner:
                    10.0, 'ARMED on /safety/state')
         self._wait(lambda: monitor.relay_closed is True, 10.0,
                    'the clamp relay to close (/safety/relay_closed)')
+        closed_at = time.monotonic()
         if 'can_bridge' not in self.processes:
             self.say('ARMED, relay closed')
             return
-        # The bridge runs the enable sequence once /safety/stop is false; a manoeuvre
-        # started before it ends would lose its first half second of torque.
+        # The bridge runs the enable sequence once /safety/stop is false, and the lifting
+        # units need brake_reset_delay to put the base back on its wheels: a manoeuvre
+        # started earlier spins the wheels of a base that stands on its pads, and the
+        # PI winds up until the pads lift (a jolt of several m/s²).
         self._wait(lambda: bool(monitor.inverters_enabled())
                    and all(monitor.inverters_enabled() or ()),
                    10.0, 'the inverters to be enabled (/drive/status)',
                    lambda: f'enabled: {monitor.inverters_enabled()}')
-        self.say('ARMED, relay closed, inverters enabled')
+        lift = self.plan.brake_lift_time
+        self._wait(lambda: time.monotonic() - closed_at >= lift, lift + 1.0,
+                   f'the lifting brake (brake_reset_delay {lift:g} s)')
+        self.say(f'ARMED, relay closed, inverters enabled, on the wheels '
+                 f'(brake_reset_delay {lift:g} s)')
 
     def play(self, duration: float, done_timeout: float | None, wait_done: bool = True,
              on_playing: Callable[[], None] | None = None) -> None:

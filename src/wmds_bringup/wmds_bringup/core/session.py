@@ -191,6 +191,9 @@ class SessionPlan:
     bypass_mca: bool
     can_interface: str
     can_channel: str
+    #: From the relay closing (at rest) until the wheels carry the base again [s]
+    #: (the profile's ``brake_reset_delay``): the manoeuvre must not start before.
+    brake_lift_time: float = 0.0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -286,4 +289,5 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
         overrides[override.node][override.name] = override.value
     nodes = tuple(NodePlan(n, NODE_PACKAGES[n], overrides[n]) for n in names)
     return SessionPlan(nodes=nodes, bypass_mca=bypass, can_interface=interface,
-                       can_channel=channel)
+                       can_channel=channel,
+                       brake_lift_time=float(shared.get('brake_reset_delay', 0.0)))

@@ -7,17 +7,30 @@
 # stock kernel here, and without --disable-kvm the guest hangs silently), with the
 # host filesystem shared read-only over 9p and the checkout writable (--rwdir).
 # virtme-ng (PyPI, in the project's virtualenv) drives QEMU. The guest's exit code
-# is this script's exit code. The apt packages are installed when missing (root).
-# Only where neither vcan nor QEMU can exist the run is skipped, loudly.
+# is this script's exit code: a failing guest fails `make test`. The apt packages are
+# installed when missing (root). Only where neither vcan nor QEMU can exist the run is
+# skipped, loudly.
+#
+# Speed (src/wmds_drive_can/README.md, "The vcan run in QEMU"): under software
+# emulation every file access over 9p is slow (python -c pass took 11 s, importing
+# the bridge 42 s). So the virtualenv and the Python installation go to the guest as
+# a read-only ext4 image on a virtio disk (built here, kept in build/vcan_vm until the
+# virtualenv changes) bind-mounted over their own paths; only the checkout and the
+# system libraries stay on 9p, and the checkout is byte-compiled here first.
 #
 # Environment: VENV (default .venv), VCAN_TEST_SELECTION (pytest arguments),
-# VCAN_VM_TIMEOUT (seconds, default 900), VCAN_VM_TIMEOUT_SCALE (factor on the tests'
-# waits in the guest, default 10: software emulation and 9p make imports very slow).
+# VCAN_VM_TIMEOUT (seconds, default 1200), VCAN_VM_TIMEOUT_SCALE (factor on the tests'
+# waits and on the bridge's rates and time-outs in the guest, default 10: the guest runs
+# some 25 times slower than the host), VCAN_VM_STRICT=0 (a failing guest only prints
+# a banner, as before this run was seen green), VCAN_VM_CACHE (the image's folder).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${VENV:-$ROOT/.venv}"
-SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py -k 'socketcan and startup'}"
+# Every socketcan case of the bridge tests but the link down/up one (not yet green in
+# the guest: README.md of wmds_drive_can; VCAN_TEST_SELECTION can name it).
+SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py \
+-k 'socketcan and not bus_down'}"
 VM_TIMEOUT="${VCAN_VM_TIMEOUT:-1200}"
 VIRTME_NG="virtme-ng==1.42"
 APT_PACKAGES=(qemu-system-x86 linux-image-amd64 busybox-static)
@@ -72,24 +85,70 @@ if [ ! -x "$VENV/bin/vng" ]; then
   "$VENV/bin/python" -m pip install --quiet "$VIRTME_NG"
 fi
 
+# 3. Prepared here: byte code of the checkout (the guest would compile over 9p; the
+# tests' assertion-rewritten modules too), and the image of the virtualenv and of the
+# Python installation it runs on (rebuilt only when one of their files changed).
+PYHOME="$(dirname "$(dirname "$(readlink -f "$VENV/bin/python")")")"
+PYLIB="$PYHOME/lib/$(basename "$(readlink -f "$VENV/bin/python")")"
+CACHE="${VCAN_VM_CACHE:-$ROOT/build/vcan_vm}"
+IMAGE="$CACHE/python.img"
+prep_start=$(date +%s)
+"$VENV/bin/python" -m compileall -q -j 0 "$ROOT/src" "$ROOT/conftest.py" "$ROOT/test" >/dev/null
+"$VENV/bin/python" -m compileall -q -j 0 "$VENV/lib" >/dev/null 2>&1 || true
+(cd "$ROOT" && eval "env -u PYTHONDONTWRITEBYTECODE $TEST_ENV $VENV/bin/python -m pytest \
+-p no:cacheprovider -q --collect-only $SELECTION" >/dev/null) \
+  || { say "the selection does not collect here: pytest $SELECTION"; exit 1; }
+if [ ! -s "$IMAGE" ] || [ -n "$(find "$VENV" "$PYHOME/bin" "$PYHOME/lib" -newer "$IMAGE" \
+    -print -quit 2>/dev/null)" ]; then
+  command -v mke2fs >/dev/null || {
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+      apt-get install -y -q --no-install-recommends e2fsprogs >/dev/null
+    fi; }
+  say "building $IMAGE (the virtualenv and $PYHOME, read-only for the guest)"
+  stage="$CACHE/stage"
+  rm -rf "$stage" "$IMAGE"
+  mkdir -p "$stage/py/lib/$(basename "$PYLIB")/site-packages"
+  copy() { cp -al "$1" "$2" 2>/dev/null || cp -a "$1" "$2"; }   # hard links where possible
+  copy "$VENV" "$stage/venv"
+  copy "$PYHOME/bin" "$stage/py/bin"
+  for f in "$PYHOME"/lib/libpython*; do [ -e "$f" ] && copy "$f" "$stage/py/lib/"; done
+  for f in "$PYLIB"/*; do   # the standard library, without its tests and site-packages
+    case "$(basename "$f")" in test|site-packages) ;; *) copy "$f" "$stage/py/lib/$(basename "$PYLIB")/";; esac
+  done
+  size_mb=$(( $(du -sm "$stage" | cut -f1) * 5 / 4 + 64 ))
+  mke2fs -q -F -t ext4 -O ^has_journal -L wmds_python -d "$stage" "$IMAGE" "${size_mb}M"
+  rm -rf "$stage"
+fi
+say "prepared in $(( $(date +%s) - prep_start )) s (byte code, $IMAGE)"
+
+# 4. The guest: the image over the virtualenv's and Python's paths, vcan0 up, the tests.
 # In the guest only --rwdir and /tmp are writable: ROS logs and HOME go to /tmp.
-GUEST="modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \
-&& ip link set lo up && $(test_cmd "${VCAN_VM_TIMEOUT_SCALE:-10}" "HOME=/tmp ROS_LOG_DIR=/tmp/wmds_ros_log")"
-say "booting $KERNEL in QEMU (software emulation, 2 CPUs, 1 GiB) for: pytest $SELECTION"
+# Each phase prints the guest's uptime, for the timing in the README.
+GUEST="up() { echo \"vcan_vm_test: guest \$1 at \$(cut -d' ' -f1 /proc/uptime) s\"; }; up booted \
+&& modprobe virtio_blk && modprobe ext4 \
+&& for i in \$(seq 100); do [ -b /dev/vda ] && break; sleep 0.1; done \
+&& mkdir -p /tmp/wmds_python && mount -o ro /dev/vda /tmp/wmds_python \
+&& mount --bind /tmp/wmds_python/venv $VENV && mount --bind /tmp/wmds_python/py $PYHOME \
+&& modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \
+&& ip link set lo up && up 'image mounted, vcan0 up' \
+&& $(test_cmd "${VCAN_VM_TIMEOUT_SCALE:-10}" "HOME=/tmp ROS_LOG_DIR=/tmp/wmds_ros_log") \
+--durations=0; rc=\$?; up 'tests done'; exit \$rc"
+say "booting $KERNEL in QEMU (software emulation, 2 CPUs, 2 GiB) for: pytest $SELECTION"
 start=$(date +%s)
 set +e
-# virtme-ng calls virtme-run from its own bin folder: keep it on PATH.
-PATH="$VENV/bin:$PATH" timeout "$VM_TIMEOUT" "$VENV/bin/vng" --run "$KERNEL" --disable-kvm \
-  --force-9p --memory 1G --cpus 2 --rwdir "$ROOT" --exec "$GUEST" </dev/null
+# virtme-ng calls virtme-run from its own bin folder: keep it on PATH. The guest eats
+# both cores: it runs niced, so that whatever else runs here keeps its share.
+PATH="$VENV/bin:$PATH" timeout "$VM_TIMEOUT" nice -n 10 "$VENV/bin/vng" --run "$KERNEL" \
+  --disable-kvm --force-9p --memory 2G --cpus 2 --rwdir "$ROOT" --disk "$IMAGE" \
+  --exec "$GUEST" </dev/null
 code=$?
 set -e
 say "guest exited with $code after $(( $(date +%s) - start )) s"
-if [ "$code" != 0 ] && [ "${VCAN_VM_STRICT:-0}" != 1 ]; then
-  # Not yet fatal: the guest run under software emulation has not been seen green on
-  # the project's machines (imports over 9p are very slow). VCAN_VM_STRICT=1 makes it so.
+[ "$code" = 124 ] && say "the guest was stopped after VCAN_VM_TIMEOUT = $VM_TIMEOUT s"
+if [ "$code" != 0 ] && [ "${VCAN_VM_STRICT:-1}" = 0 ]; then
   echo "################################################################################"
   echo "# vcan_vm_test: the socketcan/vcan0 run in the VM FAILED (exit $code): see above."
-  echo "# Not failing make test (set VCAN_VM_STRICT=1 to make it fatal)."
+  echo "# Not failing (VCAN_VM_STRICT=0)."
   echo "################################################################################"
   exit 0
 fi

@@ -64,7 +64,11 @@ class Responder:
         if info is None or dev.silent:
             return
         data = bamocar.encode_reply(reg, dev.value(reg))
-        self.bus.send(can.Message(arbitration_id=dev.tx_id, data=data, is_extended_id=False))
+        try:
+            self.bus.send(can.Message(arbitration_id=dev.tx_id, data=data,
+                                      is_extended_id=False))
+        except can.CanError:
+            pass   # the link is down (a test's doing): an inverter cut off says nothing
 
     def _handle(self, msg: can.Message, t: float) -> None:
         dev = self._by_rx.get(msg.arbitration_id)
@@ -98,7 +102,11 @@ class Responder:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            msg = self.bus.recv(timeout=0.002)
+            try:
+                msg = self.bus.recv(timeout=0.002)
+            except can.CanError:      # the link taken down by a test: wait for it
+                time.sleep(0.01)
+                continue
             # Everything queued first, then one pass over the cyclic replies (not one
             # per frame: the bus brings ~3500 frames/s, its own replies included).
             for n in range(500):
@@ -110,7 +118,10 @@ class Responder:
                     self._handle(msg, msg.timestamp or time.time())
                 except (bamocar.CodecError, can.CanError):
                     pass
-                msg = self.bus.recv(timeout=0.0) if n < 499 else None
+                try:
+                    msg = self.bus.recv(timeout=0.0) if n < 499 else None
+                except can.CanError:
+                    msg = None
             t = time.time()
             for dev in self.devices:
                 for reg, slot in list(dev.cyclic.items()):

@@ -5,6 +5,7 @@ import doctest
 import pytest
 from wmds_common.core.params import validate_values
 from wmds_common.core.profiles import load_profile, PROFILES
+from wmds_common.node import NODE_SPECS
 from wmds_safety.core import watchdog_config as wc
 from wmds_safety.watchdog_node import SPECS
 
@@ -23,7 +24,7 @@ def _values(**kw: object) -> dict:
 @pytest.mark.parametrize('profile', PROFILES)
 def test_every_profile_sets_a_valid_watchdog(profile: str) -> None:
     section = load_profile(profile).sections['watchdog']
-    names = {spec.name for spec in SPECS}
+    names = {spec.name for spec in SPECS + NODE_SPECS}
     assert set(section) <= names, f'unknown keys {set(section) - names}'
     values = validate_values(SPECS, load_profile(profile).for_node('watchdog'))
     assert wc.config_problems(values) == []

@@ -5,12 +5,13 @@ from sim_helpers import profile_config
 from wmds_common.core.params import ConfigError
 from wmds_common.core.profiles import load_profile, PROFILES
 from wmds_common.core.vehicle import CAN_SPECS, VEHICLE_SPECS
+from wmds_common.node import NODE_SPECS
 from wmds_drive_can.core.inverter_config import INVERTER_SPECS
 from wmds_safety.core.relay_config import RELAY_SPECS
 from wmds_sim.core.config import PLANT_SPECS, RUNTIME_PARAMS, SimConfig
 
 ALL_SPECS = {s.name: s for s in VEHICLE_SPECS + CAN_SPECS + INVERTER_SPECS + RELAY_SPECS
-             + PLANT_SPECS}
+             + PLANT_SPECS + NODE_SPECS}
 
 
 @pytest.mark.parametrize('profile', PROFILES)

@@ -2,16 +2,19 @@
 
 Keep-alive and open command on ``relay_keepalive_id``, the module's status on
 ``relay_status_id``. The bus is opened from ``can_interface``, ``can_channel``,
-``can_bitrate``; a named thread reads the status frames (only those: a
-hardware filter where the interface has one, python-can's software filter
-otherwise) and keeps any exception for the caller.
+``can_bitrate``. Each :meth:`poll` (the watchdog's loop, every 10 ms) first takes
+every frame waiting on the bus and keeps the newest status: no reader thread, so
+the loop never waits for the interpreter lock held by one (on a bus carrying some
+3000 frames/s such a thread held it often enough to make the 10 ms loop late by
+20 ms). On ``socketcan`` the kernel filters for the status id; on interfaces whose
+filters python-can applies in software the driver filters itself, because a
+software-filtered ``recv(timeout=0)`` returns ``None`` at the first other frame.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 import logging
-import threading
 import time
 from typing import Any
 
@@ -53,17 +56,11 @@ class CanKeepAliveDriver(RelayDriver):
         self.keepalive_id = keepalive_id
         self.status_id = status_id
         self.describe = describe or str(bus.channel_info)
-        self._lock = threading.Lock()
         self._status: rp.RelayStatus | None = None
         self._t_status = float('-inf')
         self._malformed: list[str] = []
-        self._error: BaseException | None = None
-        self._stop = threading.Event()
         self._keepalive = can.Message(arbitration_id=keepalive_id, is_extended_id=False,
                                       data=rp.encode_keepalive(0))
-        self._reader = threading.Thread(target=self._read_loop, daemon=True,
-                                        name=f'relay-status-{self.describe}')
-        self._reader.start()
         self._ready()
 
     @classmethod
@@ -76,9 +73,10 @@ class CanKeepAliveDriver(RelayDriver):
             The bus cannot be opened (interface and channel named).
         """
         status_id = int(params['relay_status_id'])
+        kernel_filter = ([{'can_id': status_id, 'can_mask': 0x7FF, 'extended': False}]
+                         if params['can_interface'] == 'socketcan' else None)
         try:
-            bus = open_bus(params, can_filters=[
-                {'can_id': status_id, 'can_mask': 0x7FF, 'extended': False}])
+            bus = open_bus(params, can_filters=kernel_filter)
         except can.CanError as exc:
             raise RelayDriverError(f'relay driver can_keepalive: {exc}') from exc
         return cls(bus, int(params['relay_keepalive_id']), status_id,
@@ -101,43 +99,38 @@ class CanKeepAliveDriver(RelayDriver):
         self._send(can.Message(arbitration_id=self.keepalive_id, is_extended_id=False,
                                data=rp.encode_open()), 'open command')
 
-    def _read_loop(self) -> None:
-        while not self._stop.is_set():
+    #: Frames taken per poll at most: some 30 arrive in a 10 ms loop; a backlog is
+    #: worked off over a few loops rather than in one long one.
+    MAX_FRAMES_PER_POLL = 500
+
+    def _take_waiting(self) -> None:
+        """Take the frames waiting on the bus; keep the newest valid status."""
+        for _ in range(self.MAX_FRAMES_PER_POLL):
             try:
-                msg = self.bus.recv(timeout=0.05)
-            except Exception as exc:  # noqa: BLE001 - kept for the caller, see poll()
-                if self._stop.is_set():
-                    return
-                with self._lock:
-                    self._error = exc
+                msg = self.bus.recv(timeout=0.0)
+            except Exception as exc:  # noqa: BLE001 - every bus error ends up here
+                raise RelayDriverError(f'relay status on {self.describe}: reading the bus '
+                                       f'failed: {type(exc).__name__}: {exc}') from exc
+            if msg is None:
                 return
-            if msg is None or msg.arbitration_id != self.status_id or msg.is_extended_id:
+            if (msg.arbitration_id != self.status_id or msg.is_extended_id
+                    or msg.is_remote_frame or msg.is_error_frame):
                 continue
-            if msg.is_remote_frame or msg.is_error_frame:
-                continue
-            t = time.monotonic()
             try:
                 status = rp.decode_status(msg.data)
             except rp.RelayFrameError as exc:
-                with self._lock:
-                    self._malformed.append(str(exc))
+                self._malformed.append(str(exc))
                 continue
-            with self._lock:
-                self._status = status
-                self._t_status = t
+            self._status = status
+            self._t_status = time.monotonic()
 
     def _read_status(self) -> RelayFeedback:
-        with self._lock:
-            if self._error is not None:
-                raise RelayDriverError(f'relay status reader on {self.describe} failed: '
-                                       f'{self._error}') from self._error
-            malformed = tuple(self._malformed)
-            self._malformed.clear()
-            return RelayFeedback(self._status, self._t_status, malformed)
+        self._take_waiting()
+        malformed = tuple(self._malformed)
+        self._malformed.clear()
+        return RelayFeedback(self._status, self._t_status, malformed)
 
     def _close(self) -> None:
-        self._stop.set()
-        self._reader.join(1.0)
         try:
             self.bus.shutdown()
         except (can.CanError, OSError) as exc:

@@ -46,10 +46,10 @@ net:
 	  ip route replace 239.74.0.0/16 dev lo 2>/dev/null || echo "warning: could not route 239.74.0.0/16 to lo"; \
 	else echo "note: not root, the simulated CAN bus uses the default multicast route"; fi
 
-# The socketcan/vcan0 run first (a QEMU guest here, 480 s at most; its verdict is
-# printed loudly and fails make test only with VCAN_VM_STRICT=1), then the suite, so
-# that pytest's summary closes the output. The guest's output goes through a pipe:
-# QEMU opens its stdout chardev with O_TRUNC, which would empty a log file.
+# The socketcan/vcan0 run first (a QEMU guest here, about 3 minutes, 480 s at most; a
+# failing guest fails make test, VCAN_VM_STRICT=0 makes it a banner only), then the
+# suite, so that pytest's summary closes the output. The guest's output goes through a
+# pipe: QEMU opens its stdout chardev with O_TRUNC, which would empty a log file.
 test: setup
 	@set -o pipefail; VENV=$(VENV) VCAN_VM_TIMEOUT=$${VCAN_VM_TIMEOUT:-480} \
 	  bash scripts/vcan_vm_test.sh 2>&1 | cat; vm=$$?; \
@@ -60,7 +60,7 @@ test: setup
 # QEMU guest (the script installs qemu-system-x86, linux-image-amd64, busybox-static
 # when missing; it skips loudly only where neither vcan nor QEMU can exist).
 test-vcan: setup
-	VENV=$(VENV) bash scripts/vcan_vm_test.sh
+	@set -o pipefail; VENV=$(VENV) bash scripts/vcan_vm_test.sh 2>&1 | cat
 
 demo: setup
 	$(BIN)/wmds demo --out out/demo

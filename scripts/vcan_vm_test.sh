@@ -27,10 +27,8 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${VENV:-$ROOT/.venv}"
-# Every socketcan case of the bridge tests but the link down/up one (not yet green in
-# the guest: README.md of wmds_drive_can; VCAN_TEST_SELECTION can name it).
-SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py \
--k 'socketcan and not bus_down'}"
+# Every socketcan case of the bridge tests (the vcan0 down/up one runs only here: root).
+SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py -k socketcan}"
 VM_TIMEOUT="${VCAN_VM_TIMEOUT:-1200}"
 VIRTME_NG="virtme-ng==1.42"
 APT_PACKAGES=(qemu-system-x86 linux-image-amd64 busybox-static)

@@ -17,13 +17,14 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Header
 from wmds_common.process import NodeProcess
 from wmds_common.testing import Probe
 from wmds_common.topics import (
     DIAGNOSTICS,
     DRIVE_JOINT_STATES,
     DRIVE_STATUS,
+    HEARTBEAT,
     LATCHED_QOS,
     SAFETY_STOP,
     WHEEL_CMD,
@@ -75,16 +76,18 @@ def _stream(probe: Probe, stop: threading.Event) -> None:
 
 
 @pytest.mark.graph
-@pytest.mark.xfail(strict=False, reason='not yet seen green: written at the end of the session '
-                   'while the machine was saturated (reply_timeout 50 ms vs the python plant)')
 def test_bridge_enables_the_plant_follows_and_reports_its_faults(
         bus: dict[str, Any], graph_env: dict[str, str], probe: Probe,
         profile_path: str) -> None:
     probe.subscribe(DRIVE_STATUS, DiagnosticArray)
     probe.subscribe(DIAGNOSTICS, DiagnosticArray, 50)
     joints = probe.subscribe(DRIVE_JOINT_STATES, JointState)
+    beats = probe.subscribe(HEARTBEAT, Header)
     plant = NodeProcess('wmds_sim', 'plant', [profile_path], overrides=bus,
                         env=graph_env).start()
+    # The bridge asks for the cyclic replies once, at its start: the emulated
+    # inverters must be on the bus by then (as the real ones are, powered first).
+    assert _wait(lambda: any(h.frame_id == 'plant' for h in beats)), plant.output()[-3000:]
     bridge = NodeProcess('wmds_drive_can', 'can_bridge', [profile_path], overrides=bus,
                          env=graph_env).start()
     stop = threading.Event()

@@ -20,13 +20,17 @@ import pytest
 from wmds_bringup.graph_testing import read_bag, run_wmds, series
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
-#: Not yet seen green (see the runner's report): on the shared 2-core machine the
-#: profile's 50 ms time-outs were missed, and an inverter CAN time-out latched while
-#: DISARMED keeps the can_bridge in ERROR so the watchdog never becomes ready to arm.
-#: Remove this mark once a session has passed here.
-NOT_YET_GREEN = pytest.mark.xfail(strict=False, reason='whole-graph session not yet seen green')
+#: Sessions now complete on the project's 2-core machines most of the time (stream
+#: executor, SCHED_FIFO, the waits for the enabled inverters and the lifted brake), but
+#: not every time: now and then every process of the graph stalls at once for 40-180
+#: ms (the watchdog at SCHED_FIFO 40 too; cause not yet found: not RT throttling, not
+#: page faults; with Fast DDS on UDPv4 only they were shorter), and the watchdog trips,
+#: safely, on the late heartbeat or its own late loop. The tests whose outcome needs a
+#: session without any trip carry this mark; the others must pass.
+NOT_YET_GREEN = pytest.mark.xfail(
+    strict=False, reason='a whole-graph stall of 40-180 ms trips the watchdog in some runs')
 
-pytestmark = [pytest.mark.graph, pytest.mark.slow, NOT_YET_GREEN]
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 #: Every topic of interfaces.md that the graph publishes during a session.
 CONTRACT_TOPICS = ('/vehicle/imu', '/mca/accel_ref', '/mca/tilt', '/motion_control/wheel_cmd',
@@ -115,6 +119,7 @@ def _tracking(topics: dict[str, Any], t_start: float, t_end: float
     return out
 
 
+@NOT_YET_GREEN
 def test_t_junction_ends_without_a_trip(t_junction: dict[str, Any]) -> None:
     assert t_junction['code'] == 0, t_junction['output']
     assert 'session ended without a trip' in t_junction['output']
@@ -133,6 +138,7 @@ def test_t_junction_bag_holds_every_topic(t_junction: dict[str, Any]) -> None:
                           'plant', 'recorder'}
 
 
+@NOT_YET_GREEN
 def test_t_junction_arms_and_the_relay_holds_during_the_manoeuvre(
         t_junction: dict[str, Any]) -> None:
     topics = t_junction['topics']
@@ -146,6 +152,7 @@ def test_t_junction_arms_and_the_relay_holds_during_the_manoeuvre(
     assert not opened or min(opened) > t_done, 'the relay opened before the manoeuvre ended'
 
 
+@NOT_YET_GREEN
 def test_t_junction_base_moves_as_demanded_and_returns(t_junction: dict[str, Any],
                                                        tmp_path: Path) -> None:
     topics = t_junction['topics']
@@ -171,6 +178,7 @@ def test_t_junction_base_moves_as_demanded_and_returns(t_junction: dict[str, Any
         f'final distance {distance[-1]:.2f} m, peak {peak:.2f} m: no return towards the origin')
 
 
+@NOT_YET_GREEN
 def test_t_junction_measured_accelerations_follow_the_reference(
         t_junction: dict[str, Any]) -> None:
     topics = t_junction['topics']
@@ -205,6 +213,7 @@ def eight_track(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, 
                    '--param', f'watchdog:workspace_polygon:={fence}')
 
 
+@NOT_YET_GREEN
 def test_eight_track_through_the_whole_graph(eight_track: dict[str, Any]) -> None:
     assert eight_track['code'] == 0, eight_track['output']
     topics = eight_track['topics']

@@ -88,8 +88,8 @@ def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, r
     assert not late, f'{len(late)} samples arrived after the link went down (UDP not forced?)'
 
 
-@pytest.mark.xfail(strict=False, reason='whole-graph session not yet seen green (single host '
-                   'neither, see test_graph_session.NOT_YET_GREEN)')
+@pytest.mark.xfail(strict=False, reason='a whole-graph stall of 40-180 ms trips the watchdog in '
+                   'some runs (see test_graph_session.NOT_YET_GREEN)')
 def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_domain: int,
                                                   tmp_path: Path) -> None:
     env = _env(ros_domain)

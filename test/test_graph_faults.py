@@ -21,8 +21,11 @@ import pytest
 from wmds_bringup.graph_testing import read_bag, run_wmds, start_wmds
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
-#: Not yet seen green: the session must arm first (see test_graph_session.NOT_YET_GREEN).
-NOT_YET_GREEN = pytest.mark.xfail(strict=False, reason='whole-graph session not yet seen green')
+#: These pass in most runs now (XPASS); a whole-graph stall before the fault is injected
+#: trips the watchdog first, and the run then ends with the trip instead of the crash
+#: or the Ctrl-C under test (see test_graph_session.NOT_YET_GREEN).
+NOT_YET_GREEN = pytest.mark.xfail(
+    strict=False, reason='a whole-graph stall of 40-180 ms trips the watchdog in some runs')
 
 ALL_NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
              'recorder')

@@ -88,6 +88,9 @@ def test_chain_propagates_stamps_and_equals_the_pure_core(probe: Probe, graph_en
                 autostart=False)
     try:
         assert probe.wait_for(lambda: len(accel) > 50, 30.0), 'the chain does not run'
+        # the probe's own reader of /vehicle/imu may match seconds after the mca's: the
+        # manoeuvre starts once the probe sees the inputs too (it compares from rest)
+        assert probe.wait_for(lambda: len(imu) > 50, 30.0), 'the probe sees no /vehicle/imu'
         reply = probe.call(Trigger, '/vehicle_input/start', timeout=20.0)
         assert reply.success, reply.message
         assert probe.wait_for(lambda: any(m.data for m in list(done)), 30.0)

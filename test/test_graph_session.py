@@ -24,7 +24,7 @@ from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 #: executor, SCHED_FIFO, the waits for the enabled inverters and the lifted brake), but
 #: not every time: now and then every process of the graph stalls at once for 40-180
 #: ms (the watchdog at SCHED_FIFO 40 too; cause not yet found: not RT throttling, not
-#: page faults; with Fast DDS on UDPv4 only they were shorter), and the watchdog trips,
+#: page faults, not Fast DDS's shared-memory transport), and the watchdog trips,
 #: safely, on the late heartbeat or its own late loop. The tests whose outcome needs a
 #: session without any trip carry this mark; the others must pass.
 NOT_YET_GREEN = pytest.mark.xfail(

@@ -11,7 +11,8 @@ STOP_ORDER = session.STOP_ORDER
 SessionError = session.SessionError
 SessionOptions = session.SessionOptions
 
-SHARED = {'can_interface': 'udp_multicast', 'can_channel': '239.74.163.2'}
+SHARED = {'can_interface': 'udp_multicast', 'can_channel': '239.74.163.2',
+          'brake_reset_delay': 0.5}
 
 
 def test_param_syntax_is_ros2_p_after_the_node_name() -> None:
@@ -75,7 +76,8 @@ def test_manoeuvre_tuning_applies_unless_bypassed() -> None:
 
 
 def test_simulation_uses_udp_multicast_on_the_profile_group_unless_told() -> None:
-    plan = plan_session(SessionOptions(), {'can_interface': 'socketcan', 'can_channel': 'can0'})
+    plan = plan_session(SessionOptions(),
+                        {**SHARED, 'can_interface': 'socketcan', 'can_channel': 'can0'})
     for node in ('can_bridge', 'plant', 'watchdog'):
         assert plan.node(node).overrides['can_interface'] == 'udp_multicast'
         assert plan.node(node).overrides['can_channel'] == sim_can_channel('can0')
@@ -85,7 +87,7 @@ def test_simulation_uses_udp_multicast_on_the_profile_group_unless_told() -> Non
 
 def test_hardware_has_no_plant_and_keeps_the_profile_bus() -> None:
     plan = plan_session(SessionOptions(hardware=True),
-                        {'can_interface': 'socketcan', 'can_channel': 'can0'})
+                        {**SHARED, 'can_interface': 'socketcan', 'can_channel': 'can0'})
     assert 'plant' not in plan.names
     assert plan.node('can_bridge').overrides['can_interface'] == 'socketcan'
     assert plan.node('can_bridge').overrides['can_channel'] == 'can0'
@@ -105,3 +107,10 @@ def test_expected_heartbeats_are_the_started_nodes() -> None:
 def test_bad_options_are_refused(kwargs: dict, text: str) -> None:
     with pytest.raises(SessionError, match=text):
         SessionOptions(**kwargs)
+
+
+def test_the_brake_lift_time_comes_from_the_profile_or_the_plan_is_refused() -> None:
+    assert plan_session(SessionOptions(), SHARED).brake_lift_time == 0.5
+    no_brake = {k: v for k, v in SHARED.items() if k != 'brake_reset_delay'}
+    with pytest.raises(SessionError, match='brake_reset_delay'):
+        plan_session(SessionOptions(), no_brake)

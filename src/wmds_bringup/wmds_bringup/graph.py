@@ -537,8 +537,7 @@ class GraphRunner:
         # units need brake_reset_delay to put the base back on its wheels: a manoeuvre
         # started earlier spins the wheels of a base that stands on its pads, and the
         # PI winds up until the pads lift (a jolt of several m/s²).
-        self._wait(lambda: bool(monitor.inverters_enabled())
-                   and all(monitor.inverters_enabled() or ()),
+        self._wait(lambda: all(monitor.inverters_enabled() or [False]),
                    10.0, 'the inverters to be enabled (/drive/status)',
                    lambda: f'enabled: {monitor.inverters_enabled()}')
         lift = self.plan.brake_lift_time

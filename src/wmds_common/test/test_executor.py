@@ -107,8 +107,10 @@ def test_timer_runs_on_schedule_and_never_twice_in_a_period(subject: _Subject) -
     time.sleep(2.0)
     calls = list(subject.timer_calls)
     assert len(calls) > 20, 'a 50 Hz timer should have run many times in 2 s'
-    gaps = [b - a for a, b in zip(calls, calls[1:], strict=False)]
-    assert min(gaps) > 0.5 * 0.02, f'timer called twice within a period: {min(gaps):.4f} s'
+    # Never more calls than periods elapsed (+1 for the first): a late timer may run
+    # close to its next one, but a stale entry adds a call per stock turn (some 10).
+    periods = (calls[-1] - calls[0]) / 0.02
+    assert len(calls) <= periods + 2, f'{len(calls)} timer calls in {periods:.1f} periods'
     assert not subject.errors
 
 

@@ -36,7 +36,7 @@ __all__ = ['StreamExecutor']
 
 
 class StreamExecutor(SingleThreadedExecutor):
-    """Single-threaded executor that dispatches subscriptions and timers directly.
+    """Single-threaded executor that runs subscriptions, timers and services directly.
 
     Parameters
     ----------
@@ -58,7 +58,7 @@ class StreamExecutor(SingleThreadedExecutor):
         self._fast_services: list = []
 
     def _fast_entities(self) -> None:
-        """Rebuild the wait set when the node's subscriptions or timers changed."""
+        """Rebuild the wait set when the subscriptions, timers or services changed."""
         nodes = self.get_nodes()
         subs = [s for n in nodes for s in n.subscriptions]
         timers = [t for n in nodes for t in n.timers]
@@ -90,7 +90,7 @@ class StreamExecutor(SingleThreadedExecutor):
                 raise exception
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
-        """Wait for the subscriptions and timers, then run every ready callback.
+        """Wait for the subscriptions, timers and services; run every ready callback.
 
         Parameters
         ----------

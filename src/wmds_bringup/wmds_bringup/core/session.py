@@ -193,7 +193,7 @@ class SessionPlan:
     can_channel: str
     #: From the relay closing (at rest) until the wheels carry the base again [s]
     #: (the profile's ``brake_reset_delay``): the manoeuvre must not start before.
-    brake_lift_time: float = 0.0
+    brake_lift_time: float
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -287,7 +287,11 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
                 + (' (--record starts the recorder)' if override.node == 'recorder' else '')
                 + (' (--hardware: no plant)' if override.node == 'plant' else ''))
         overrides[override.node][override.name] = override.value
+    if 'brake_reset_delay' not in shared:
+        raise SessionError("the profile's /** section has no brake_reset_delay (the lifting "
+                           'brake: relay closed at rest -> the wheels carry the base again, '
+                           's): the runner cannot tell when the manoeuvre may start')
     nodes = tuple(NodePlan(n, NODE_PACKAGES[n], overrides[n]) for n in names)
     return SessionPlan(nodes=nodes, bypass_mca=bypass, can_interface=interface,
                        can_channel=channel,
-                       brake_lift_time=float(shared.get('brake_reset_delay', 0.0)))
+                       brake_lift_time=float(shared['brake_reset_delay']))

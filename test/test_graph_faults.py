@@ -18,14 +18,8 @@ from pathlib import Path
 import signal
 
 import pytest
-from wmds_bringup.graph_testing import read_bag, run_wmds, start_wmds
+from wmds_bringup.graph_testing import read_bag, rerun_after_platform_stalls, run_wmds, start_wmds
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
-
-#: These pass in most runs now (XPASS); a whole-graph stall before the fault is injected
-#: trips the watchdog first, and the run then ends with the trip instead of the crash
-#: or the Ctrl-C under test (see test_graph_session.NOT_YET_GREEN).
-NOT_YET_GREEN = pytest.mark.xfail(
-    strict=False, reason='a whole-graph stall of 40-180 ms trips the watchdog in some runs')
 
 ALL_NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
              'recorder')
@@ -46,22 +40,23 @@ def test_bad_arguments_are_refused_before_anything_starts() -> None:
 
 @pytest.mark.graph
 @pytest.mark.slow
-@NOT_YET_GREEN
 @pytest.mark.parametrize('victim', ['mca', 'plant'])
 def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str) -> None:
-    session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
-                          '--duration', '60',
-                          '--can-channel', unique_can_channel()], _env())
-    try:
-        assert session.wait_for_line('manoeuvre started', 240), session.output()
-        pid = session.children()[victim]
-        os.kill(pid, signal.SIGKILL)
-        code = session.wait(180)
-    finally:
-        if session.proc.poll() is None:
-            session.proc.send_signal(signal.SIGINT)
-            session.wait(120)
-    output = session.output()
+    def attempt() -> tuple[int, str]:
+        session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+                              '--duration', '60',
+                              '--can-channel', unique_can_channel()], _env())
+        try:
+            if not session.wait_for_line('manoeuvre started', 240):
+                return session.wait(180), session.output()
+            pid = session.children()[victim]
+            os.kill(pid, signal.SIGKILL)
+            return session.wait(180), session.output()
+        finally:
+            if session.proc.poll() is None:
+                session.proc.send_signal(signal.SIGINT)
+                session.wait(120)
+    code, output = rerun_after_platform_stalls(attempt, lambda r: r[1])
     assert code == 3, output
     assert f'node crashed: {victim} (exit code -9)' in output, output
     # The others were still stopped in order, each cleanly.
@@ -71,26 +66,29 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str)
 
 @pytest.mark.graph
 @pytest.mark.slow
-@NOT_YET_GREEN
 def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
-    bag = tmp_path / 'session.mcap'
-    session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
-                          '--record', str(bag),
-                          '--duration', '60', '--can-channel', unique_can_channel()], _env())
-    try:
-        assert session.wait_for_line('manoeuvre started', 240), session.output()
-        session.proc.send_signal(signal.SIGINT)
-        code = session.wait(180)
-    finally:
-        if session.proc.poll() is None:
-            os.killpg(session.proc.pid, signal.SIGKILL)
-    output = session.output()
+    attempts = iter(range(1, 100))
+
+    def attempt() -> tuple[int, Path, list[str]]:
+        bag = tmp_path / f'session_{next(attempts)}.mcap'
+        session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+                              '--record', str(bag), '--duration', '60',
+                              '--can-channel', unique_can_channel()], _env())
+        try:
+            if session.wait_for_line('manoeuvre started', 240):
+                session.proc.send_signal(signal.SIGINT)
+            return session.wait(180), bag, session.lines
+        finally:
+            if session.proc.poll() is None:
+                os.killpg(session.proc.pid, signal.SIGKILL)
+    code, bag, lines = rerun_after_platform_stalls(attempt, lambda r: '\n'.join(r[2]))
+    output = '\n'.join(lines)
     assert code == 130, output
-    stops = [line for line in session.lines if '] stopped ' in line]
+    stops = [line for line in lines if '] stopped ' in line]
     order = [line.rsplit(' ', 1)[1] for line in stops]
     assert order == ['vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog',
                      'plant', 'recorder'], output
-    safe = [line for line in session.lines if 'safe state:' in line]
+    safe = [line for line in lines if 'safe state:' in line]
     assert safe and 'relay open' in safe[0], output
     assert output.index('safe state:') < output.index('stopped can_bridge')
     topics = read_bag(bag)

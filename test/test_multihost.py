@@ -22,6 +22,7 @@ import sys
 import time
 
 import pytest
+from wmds_bringup.graph_testing import rerun_after_platform_stalls
 import wmds_bringup.netns as netns
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,19 +89,22 @@ def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, r
     assert not late, f'{len(late)} samples arrived after the link went down (UDP not forced?)'
 
 
-@pytest.mark.xfail(strict=False, reason='a whole-graph stall of 40-180 ms trips the watchdog in '
-                   'some runs (see test_graph_session.NOT_YET_GREEN)')
 def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_domain: int,
                                                   tmp_path: Path) -> None:
     env = _env(ros_domain)
-    bag = tmp_path / 'session.mcap'
     prefix = ' '.join(hosts.exec_prefix(1))
-    cmd = (hosts.exec_prefix(0)
-           + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--maneuver', 't_junction',
-              '--scaling', '0.5',
-              '--setup', 'dynCLC', '--record', str(bag), '--duration', '12', '--quiet']
-           + [f'--prefix={node}:{prefix}' for node in SIM_NODES])
-    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400, cwd=ROOT)
+    attempts = iter(range(1, 100))
+
+    def attempt() -> tuple[subprocess.CompletedProcess[str], Path]:
+        bag = tmp_path / f'session_{next(attempts)}.mcap'
+        cmd = (hosts.exec_prefix(0)
+               + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--maneuver', 't_junction',
+                  '--scaling', '0.5',
+                  '--setup', 'dynCLC', '--record', str(bag), '--duration', '12', '--quiet']
+               + [f'--prefix={node}:{prefix}' for node in SIM_NODES])
+        return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400,
+                              cwd=ROOT), bag
+    run, bag = rerun_after_platform_stalls(attempt, lambda r: r[0].stdout + r[0].stderr)
     output = run.stdout + run.stderr
     assert run.returncode == 0, f'wmds run across two hosts failed:\n{output}'
     assert 'session ended without a trip' in output

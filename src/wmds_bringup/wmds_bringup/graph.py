@@ -34,19 +34,22 @@ import time
 from typing import TextIO
 
 from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
+from wmds_common.background import BackgroundNode
 from wmds_common.process import NodeProcess
+from wmds_common.stall_monitor import (Stall, stall_explaining, StallMonitor, summarise,
+                                       TIMING_TRIP_CAUSES)
 import wmds_common.topics as topics
 
 from .core.session import SessionPlan
 
 __all__ = ['ExitCode', 'SafetyView', 'parse_safety_state', 'GraphProcess', 'GraphMonitor',
-           'GraphRunner', 'SessionResult', 'ros2_cli']
+           'GraphRunner', 'SessionResult', 'ros2_cli', 'PLATFORM_STALL_AT_TRIP']
+
+#: The runner's line when a stall of the whole machine explains a trip
+#: (:mod:`wmds_common.stall_monitor`); tests re-run such a session.
+PLATFORM_STALL_AT_TRIP = 'platform stall at the trip'
 
 
 #: Nodes whose heartbeat is awaited before the next ones start (see GraphRunner.start).
@@ -162,7 +165,7 @@ class GraphProcess(NodeProcess):
         return self.proc.returncode
 
 
-class GraphMonitor:
+class GraphMonitor(BackgroundNode):
     """The runner's own view of the graph: heartbeats, safety state, done flag.
 
     Parameters
@@ -174,9 +177,7 @@ class GraphMonitor:
     def __init__(self, domain_id: int | None = None) -> None:
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('wmds_run', context=self.context)
+        super().__init__('wmds_run', domain_id)
         self._lock = threading.Lock()
         self.heartbeats: dict[str, float] = {}
         self.safety: SafetyView | None = None
@@ -194,20 +195,6 @@ class GraphMonitor:
         node.create_subscription(Bool, topics.RELAY_CLOSED, self._on_relay, topics.LATCHED_QOS)
         node.create_subscription(Bool, topics.SAFETY_STOP, self._on_stop, topics.LATCHED_QOS)
         node.create_subscription(DiagnosticArray, topics.DRIVE_STATUS, self._on_drive, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(node)
-        self._thread = threading.Thread(target=self._spin, name='wmds-run-monitor',
-                                        daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the context went down under us
-                if not self.context.ok():
-                    return
-                raise
 
     def _on_heartbeat(self, msg: Header) -> None:
         with self._lock:
@@ -269,28 +256,9 @@ class GraphMonitor:
             flags.append(values['enabled'] in ('true', '1', 'yes'))
         return flags
 
-    def call(self, service: str, timeout: float = 10.0) -> Trigger.Response:
+    def trigger(self, service: str, timeout: float = 10.0) -> Trigger.Response:
         """Call a std_srvs/Trigger service; raises TimeoutError."""
-        client = self.node.create_client(Trigger, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'service {service} not available after {timeout:g} s')
-            future = client.call_async(Trigger.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'service {service} did not answer in {timeout:g} s')
-                time.sleep(0.01)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
+        return self.call(Trigger, service, timeout=timeout)
 
 
 @dataclass
@@ -305,6 +273,8 @@ class SessionResult:
     started_at: float | None = None     # monotonic time of the manoeuvre start
     done_after: float | None = None     # manoeuvre length seen by the runner [s]
     events: list[tuple[float, str]] = field(default_factory=list)
+    platform_stalls: list[Stall] = field(default_factory=list)   # the machine's, not the graph's
+    trip_explained_by: Stall | None = None  # a platform stall that the trip followed
 
     def fail(self, code: ExitCode, reason: str) -> None:
         """Record the first failure (later ones do not overwrite it)."""
@@ -335,12 +305,16 @@ class GraphRunner:
         Force (True) or avoid (False) ``ros2 run``; None: use it where it exists.
     startup_timeout : float > 0
         Time for every node to send its heartbeat [s].
+    stall_monitor : bool
+        Watch for stalls of the whole machine during the session
+        (:class:`~wmds_common.stall_monitor.StallMonitor`): they are reported at the
+        end, and a trip on a timing cause that follows one is said to.
     """
 
     def __init__(self, plan: SessionPlan, profile: Path, env: Mapping[str, str] | None = None,
                  out: TextIO | None = None, prefixes: Mapping[str, Sequence[str]] | None = None,
                  use_ros2_cli: bool | None = None, startup_timeout: float = 90.0,
-                 quiet_nodes: bool = False) -> None:
+                 quiet_nodes: bool = False, stall_monitor: bool = True) -> None:
         self.plan = plan
         self.profile = profile
         self.env = dict(os.environ if env is None else env)
@@ -352,6 +326,7 @@ class GraphRunner:
         self.quiet_nodes = quiet_nodes
         self.processes: dict[str, GraphProcess] = {}
         self.monitor: GraphMonitor | None = None
+        self.stall_monitor = StallMonitor() if stall_monitor else None
         self.result = SessionResult()
         self.interrupted = threading.Event()
         self._stopping: set[str] = set()
@@ -424,6 +399,12 @@ class GraphRunner:
         are powered before the PCs start the graph.
         """
         self.monitor = GraphMonitor(int(self.env.get('ROS_DOMAIN_ID', '0') or 0))
+        if self.stall_monitor is not None:
+            self.stall_monitor.start()
+            if not self.stall_monitor.realtime:
+                why = '; '.join(sorted({w for w in self.stall_monitor.refusals.values() if w}))
+                self.say(f'platform stall monitor not real-time ({why}): its stalls include '
+                         'ordinary scheduling delays and explain no trip')
         for node in self.plan.nodes:
             proc = GraphProcess(node.package, node.name, [self.profile], node.overrides,
                                 self.env, self._printer(node.name),
@@ -461,18 +442,41 @@ class GraphRunner:
             codes = ', '.join(f'{n} (exit code {self.processes[n].returncode})' for n in dead)
             self.result.fail(ExitCode.NODE_CRASHED, f'node crashed: {codes}')
             if tripped:
-                self.result.trip_cause = view.cause
-                self.say(f'watchdog TRIPPED: {view.cause}')
+                self._report_trip(view)
             raise _StopSessionError
         if tripped:
-            self.result.trip_cause = view.cause
-            self.say(f'watchdog TRIPPED: {view.cause}')
+            self._report_trip(view)
             self.result.fail(ExitCode.TRIPPED, f'tripped: {view.cause}')
             raise _StopSessionError
         if self.interrupted.is_set():
             self.say('interrupted: stopping the graph in order')
             self.result.fail(ExitCode.INTERRUPTED, 'interrupted')
             raise _StopSessionError
+
+    def _report_trip(self, view: SafetyView) -> None:
+        """Print the trip cause, and the platform stall it followed if there is one."""
+        self.result.trip_cause = view.cause
+        self.say(f'watchdog TRIPPED: {view.cause}')
+        monitor = self.stall_monitor
+        if monitor is None or not monitor.realtime:
+            return
+        if view.values.get('trip_cause', '') not in TIMING_TRIP_CAUSES:
+            return
+        try:
+            trip_time = float(view.values.get('trip_stamp', ''))
+        except ValueError:
+            return
+        time.sleep(0.1)  # the probes' lines of a stall that just ended
+        stall = stall_explaining(monitor.stalls(), trip_time)
+        if stall is None:
+            return
+        self.result.trip_explained_by = stall
+        after = trip_time - stall.end
+        when = f'{after * 1e3:.0f} ms after it ended' if after > 0 else 'while it lasted'
+        self.say(f'{PLATFORM_STALL_AT_TRIP}: this machine held every process on CPU '
+                 f'{stall.cpu} up for {stall.late * 1e3:.0f} ms (a SCHED_FIFO {monitor.priority} '
+                 f'probe that does nothing else woke that late); the trip came {when}. A '
+                 'pause of the host or the hardware, not of the graph (README, Real time)')
 
     def _wait(self, condition: Callable[[], bool], timeout: float, what: str,
               progress: Callable[[], str] | None = None) -> None:
@@ -516,7 +520,7 @@ class GraphRunner:
         deadline = time.monotonic() + timeout
         while True:
             self.check()
-            response = monitor.call(topics.SRV_ARM, timeout=10.0)
+            response = monitor.trigger(topics.SRV_ARM, timeout=10.0)
             if response.success:
                 break
             if time.monotonic() > deadline:
@@ -551,7 +555,7 @@ class GraphRunner:
         """Start the manoeuvre, wait for its end and for ``duration``."""
         assert self.monitor is not None
         monitor = self.monitor
-        response = monitor.call('/vehicle_input/start', timeout=10.0)
+        response = monitor.trigger('/vehicle_input/start', timeout=10.0)
         if not response.success:
             self.result.fail(ExitCode.FAILED, f'vehicle_input refused to start: '
                              f'{response.message}')
@@ -593,7 +597,7 @@ class GraphRunner:
         view = monitor.state()
         if view is not None and view.state == 'ARMED':
             try:
-                response = monitor.call(topics.SRV_TRIP, timeout=5.0)
+                response = monitor.trigger(topics.SRV_TRIP, timeout=5.0)
                 self.say(f'session end: watchdog tripped on request ({response.message})')
             except TimeoutError as exc:
                 self.say(f'session end: could not trip the watchdog: {exc}')
@@ -652,6 +656,11 @@ class GraphRunner:
         if self.monitor is not None:
             self.monitor.close()
             self.monitor = None
+        if self.stall_monitor is not None and self.stall_monitor.started:
+            stalls = self.stall_monitor.stop()
+            self.result.platform_stalls = stalls
+            self.say(f'platform stalls of {self.stall_monitor.threshold * 1e3:g} ms or more '
+                     f'during the session: {summarise(stalls)}')
 
     def interrupt(self) -> None:
         """Ctrl-C: stop the session in order (a second one shortens the waits)."""

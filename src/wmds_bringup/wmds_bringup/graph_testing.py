@@ -2,11 +2,17 @@
 
 The bag is read with mcap_ros2's own reader (an independent decoder, not the
 recorder's), into per-topic lists of (log time [s], message).
+
+:func:`rerun_after_platform_stalls` repeats a session that ended in a trip which
+``wmds run`` traced to a stall of the whole machine (``PLATFORM_STALL_AT_TRIP``,
+:mod:`wmds_common.stall_monitor`): the machine's pauses are measured by the
+benchmark, not asserted by the functional tests. Any other trip, or a trip with
+no such stall, fails the test at once.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -15,7 +21,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +30,12 @@ from numpy.typing import NDArray
 NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant', 'recorder')
 
 __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'series',
-           'stamp_s']
+           'stamp_s', 'rerun_after_platform_stalls']
+
+#: Sessions of one test at most, when the machine stalls (see the module's docstring).
+SESSION_ATTEMPTS = 3
+
+T = TypeVar('T')
 
 
 def stamp_s(stamp: Any) -> float:
@@ -154,3 +165,25 @@ def series(messages: Sequence[tuple[float, Any]], *fields: str
                 value = getattr(value, part)
             values[i, j] = float(value)
     return t, values
+
+
+def rerun_after_platform_stalls(session: Callable[[], T], output: Callable[[T], str],
+                                attempts: int = SESSION_ATTEMPTS) -> T:
+    """Run ``session()``; again (up to ``attempts`` in all) while a platform stall tripped it.
+
+    ``output(result)`` gives what ``wmds run`` printed. Each repeated attempt is
+    said on stderr, with the runner's line naming the stall.
+    """
+    from .graph import PLATFORM_STALL_AT_TRIP
+    if attempts < 1:
+        raise ValueError(f'attempts = {attempts}: at least one')
+    for attempt in range(1, attempts + 1):
+        result = session()
+        text = output(result)
+        if PLATFORM_STALL_AT_TRIP not in text or attempt == attempts:
+            return result
+        said = [x for x in text.splitlines()
+                if PLATFORM_STALL_AT_TRIP in x or 'watchdog TRIPPED' in x]
+        print(f'attempt {attempt} of {attempts} tripped after a platform stall, again:\n  '
+              + '\n  '.join(said), file=sys.stderr, flush=True)
+    return result

@@ -21,12 +21,9 @@ import threading
 import time
 from typing import Any
 
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from .background import BackgroundNode
 from .topics import STREAM_QOS
 
 __all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe']
@@ -85,7 +82,7 @@ def graph_env(domain_id: int, **extra: str) -> dict[str, str]:
     return env
 
 
-class Probe:
+class Probe(BackgroundNode):
     """A test-side rclpy node on its own context, spun in a background thread.
 
     Parameters
@@ -97,24 +94,9 @@ class Probe:
     """
 
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self._lock = threading.Lock()
         self.received: dict[str, list[Any]] = {}
-        self._thread = threading.Thread(target=self._spin, name=f'probe-{name}', daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the context went down under us
-                if not self.context.ok():
-                    return
-                raise
+        super().__init__(name, domain_id)
 
     def subscribe(self, topic: str, msg_type: type, qos: QoSProfile | int = STREAM_QOS
                   ) -> list[Any]:
@@ -138,23 +120,6 @@ class Probe:
         """Create a publisher on the probe node."""
         return self.node.create_publisher(msg_type, topic, qos)
 
-    def call(self, srv_type: type, name: str, request: Any = None, timeout: float = 10.0
-             ) -> Any:
-        """Call a service and return its response (raises TimeoutError)."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f'service {name} not available after {timeout} s')
-            future = client.call_async(request if request is not None else srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'service {name} did not answer in {timeout} s')
-                time.sleep(0.01)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
     @staticmethod
     def wait_for(condition: Callable[[], Any], timeout: float, interval: float = 0.02) -> Any:
         """Poll ``condition`` until it returns something truthy; return it (or None)."""
@@ -170,13 +135,6 @@ class Probe:
     def now(self) -> float:
         """The probe's ROS time [s]."""
         return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
 
     def __enter__(self) -> Probe:
         return self

@@ -6,6 +6,9 @@ input rate, two relays copy the stamp into geometry_msgs/AccelStamped and then
 sensor_msgs/JointState (the real messages, the same QoS), and a sink measures
 ``now − stamp`` when the last message arrives. Four processes, three hops, no
 work: what Python, rclpy and Fast DDS cost on this machine under the same load.
+Each spins in the nodes' executor (:func:`wmds_common.node.make_executor`) and,
+with ``--sched-priority``, at the chain's SCHED_FIFO priority, so that the floor
+differs from the chain only by the work of the callbacks.
 
 Run one role per process::
 
@@ -21,6 +24,7 @@ on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import sys
@@ -31,6 +35,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
+from wmds_common.node import make_executor
+from wmds_common.realtime import apply_sched_priority
 from wmds_common.topics import STREAM_QOS, WHEEL_JOINTS
 
 TOPICS = ('/bench_floor/imu', '/bench_floor/accel', '/bench_floor/wheel_cmd')
@@ -99,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rate', type=float, default=200.0, help='source rate [Hz]')
     parser.add_argument('--stage', type=int, choices=(1, 2), default=1, help='relay stage')
     parser.add_argument('--out', help='sink: write the latencies [ms] as JSON here')
+    parser.add_argument('--sched-priority', type=int, default=0,
+                        help="SCHED_FIFO priority (0: time-shared), as the nodes' parameter")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     rclpy.init()
@@ -108,8 +116,13 @@ def main(argv: list[str] | None = None) -> int:
         node = Relay(args.stage)
     else:
         node = Sink()
+    refusal = apply_sched_priority(args.sched_priority)
+    if refusal:
+        node.get_logger().warning(refusal)
+    gc.collect()
+    gc.freeze()
     try:
-        rclpy.spin(node)
+        rclpy.spin(node, executor=make_executor())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

@@ -3,16 +3,20 @@
 For each input rate (200 and 500 Hz unless ``--rate``), one run of the whole
 graph (urban drive, dynCLC, recorder on) and, in the same run and on the same
 machine load, the floor: a relay chain of the same three DDS hops with trivial
-callbacks (:mod:`wmds_bringup.bench_floor`). Measured over ``--duration``
-seconds after the manoeuvre started:
+callbacks (:mod:`wmds_bringup.bench_floor`), in the nodes' executor and at the
+chain's SCHED_FIFO priority. Measured over ``--duration`` seconds after the
+manoeuvre started:
 
 - input-to-CAN latency (the can_bridge's own figure, from the stamp each
-  /vehicle/imu sample carries down the chain) and the input-to-bridge latency
-  of /motion_control/wheel_cmd seen by a subscriber of the bench (the same three
-  hops as the floor);
+  /vehicle/imu sample carries down the chain);
 - missed cycles: input periods without a torque setpoint (0x90) of traction
-  inverter 1 on the bus within 1.5 periods; and input samples that never came
-  out of the chain;
+  inverter 1 on the bus within 1.5 periods, seen by a CAN reader of its own at the
+  chain's priority (:mod:`wmds_bringup.can_sniffer`), and how many of them fell in
+  a stall of the whole machine (:mod:`wmds_common.stall_monitor`); input samples
+  that never came out of the chain (from the bag);
+- platform stalls: wake-ups of a SCHED_FIFO 95 probe late by 5 ms or more, of the
+  host (the wake-up came late) or queued (woken on time, then kept waiting: the
+  machine's real-time load too high, see :mod:`wmds_common.stall_monitor`);
 - CPU per node [% of one core] from /proc;
 - CAN frames/s and the bus load at 500 kbit/s (47 + 8·DLC bits per standard
   frame, bit stuffing not counted);
@@ -26,6 +30,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Mapping
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -36,11 +41,9 @@ import threading
 import time
 from typing import Any
 
-#: Bits of a standard (11-bit) data frame without stuffing: SOF 1, id 11, RTR 1,
-#: IDE 1, r0 1, DLC 4, CRC 15, CRC delimiter 1, ACK 2, EOF 7, interframe space 3.
-FRAME_OVERHEAD_BITS = 47
+from ..can_sniffer import BIN, BusRecord, missed_cycles
+
 BUS_BITRATE = 500_000
-TORQUE_REGID = 0x90
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -85,120 +88,55 @@ def _cpu_seconds(pgid: int) -> float:
     return total / tick
 
 
-class CanSniffer:
-    """Counts frames and bits on the session's bus, and the gaps of one torque setpoint."""
+def _diagnostics_probe(domain_id: int) -> Any:
+    """A background node keeping the latest /diagnostics values of each node (a few Hz)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from wmds_common.background import BackgroundNode
+    import wmds_common.topics as topics
 
-    def __init__(self, interface: str, channel: str, torque_id: int, period: float) -> None:
-        from wmds_common.canbus import open_bus
-        self.bus = open_bus({'can_interface': interface, 'can_channel': channel,
-                             'can_bitrate': BUS_BITRATE})
-        self.torque_id = torque_id
-        self.period = period
-        self.measuring = False
-        self.frames = 0
-        self.bits = 0
-        self.missed = 0
-        self.longest_gap = 0.0
-        self._last_torque: float | None = None
-        self._running = True
-        self._thread = threading.Thread(target=self._loop, name='bench-can-sniffer',
-                                        daemon=True)
-        self._thread.start()
+    class DiagnosticsProbe(BackgroundNode):
+        def __init__(self) -> None:
+            self.lock = threading.Lock()
+            self.status: dict[str, dict[str, str]] = {}
+            super().__init__('wmds_bench', domain_id)
+            self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, 50)
 
-    def _loop(self) -> None:
-        while self._running:
-            msg = self.bus.recv(0.1)
-            if msg is None or not self.measuring:
-                continue
-            self.frames += 1
-            self.bits += FRAME_OVERHEAD_BITS + 8 * msg.dlc
-            if (msg.arbitration_id == self.torque_id and msg.dlc >= 1
-                    and msg.data[0] == TORQUE_REGID):
-                t = msg.timestamp or time.time()
-                if self._last_torque is not None:
-                    gap = t - self._last_torque
-                    self.longest_gap = max(self.longest_gap, gap)
-                    if gap > 1.5 * self.period:
-                        self.missed += max(1, round(gap / self.period) - 1)
-                self._last_torque = t
-
-    def close(self) -> None:
-        """Stop the reader thread and close the bus."""
-        self._running = False
-        self._thread.join(2.0)
-        self.bus.shutdown()
-
-
-class BenchProbe:
-    """Subscriber of the bench: diagnostics, and the stamps of input and wheel commands."""
-
-    def __init__(self, domain_id: int) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from sensor_msgs.msg import Imu, JointState
-        import wmds_common.topics as topics
-        self._rclpy = rclpy
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('wmds_bench', context=self.context)
-        self.lock = threading.Lock()
-        self.measuring = False
-        self.status: dict[str, dict[str, str]] = {}
-        self.input_stamps: set[int] = set()
-        self.cmd_stamps: set[int] = set()
-        self.cmd_latency_ms: list[float] = []
-        clock = self.node.get_clock()
-
-        def on_diag(msg: Any) -> None:
+        def _on_diag(self, msg: Any) -> None:
             with self.lock:
                 for s in msg.status:
                     self.status[s.name] = {kv.key: kv.value for kv in s.values}
                     self.status[s.name]['_message'] = s.message
 
-        def on_imu(msg: Any) -> None:
-            if self.measuring:
-                st = msg.header.stamp
-                self.input_stamps.add(st.sec * 1_000_000_000 + st.nanosec)
+        def values(self, name: str) -> dict[str, str]:
+            """The latest status values of the node ``name``."""
+            with self.lock:
+                return dict(self.status.get(name, {}))
 
-        def on_cmd(msg: Any) -> None:
-            now = clock.now().nanoseconds
-            if self.measuring:
-                st = msg.header.stamp
-                stamp = st.sec * 1_000_000_000 + st.nanosec
-                self.cmd_stamps.add(stamp)
-                self.cmd_latency_ms.append((now - stamp) * 1e-6)
+    return DiagnosticsProbe()
 
-        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, 50)
-        self.node.create_subscription(Imu, topics.VEHICLE_IMU, on_imu, topics.STREAM_QOS)
-        self.node.create_subscription(JointState, topics.WHEEL_CMD, on_cmd, topics.STREAM_QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='bench-probe', daemon=True)
-        self._thread.start()
 
-    def _spin(self) -> None:
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the context went down under us
-                if not self.context.ok():
-                    return
-                raise
+def chain_lost_samples(bag: Path, t0: float, t1: float) -> int:
+    """/vehicle/imu samples stamped in [t0, t1] [s] with no /motion_control/wheel_cmd of theirs.
 
-    def values(self, name: str) -> dict[str, str]:
-        """The latest status values of the node ``name`` on /diagnostics."""
-        with self.lock:
-            return dict(self.status.get(name, {}))
+    Each wheel command carries the stamp of the input sample it was computed
+    from (interfaces.md); the recorder's bag holds both streams.
+    """
+    from mcap_ros2.reader import read_ros2_messages
+    import wmds_common.topics as topics
+    stamps: dict[str, set[int]] = {topics.VEHICLE_IMU: set(), topics.WHEEL_CMD: set()}
+    for item in read_ros2_messages(os.fspath(bag), topics=list(stamps)):
+        st = item.ros_msg.header.stamp
+        stamps[item.channel.topic].add(st.sec * 1_000_000_000 + st.nanosec)
+    lo, hi = int(t0 * 1e9), int(t1 * 1e9)
+    inputs = {s for s in stamps[topics.VEHICLE_IMU] if lo <= s <= hi}
+    return len(inputs - stamps[topics.WHEEL_CMD])
 
-    def close(self) -> None:
-        """Destroy the node and shut its context down."""
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
+
+def missed_in_stalls(gaps: list[tuple[float, float, int]], stalls: list[Any]) -> int:
+    """Missed cycles of the gaps that overlap a platform stall (its span, 10 ms either side)."""
+    margin = 0.01
+    return sum(missed for start, end, missed in gaps
+               if any(s.start - margin <= end and start <= s.end + margin for s in stalls))
 
 
 def _bridge_latency(values: Mapping[str, str]) -> dict[str, float]:
@@ -217,9 +155,18 @@ def _bridge_latency(values: Mapping[str, str]) -> dict[str, float]:
     return out
 
 
-def _start_floor(rate: float, env: Mapping[str, str], out: Path) -> list[Any]:
+def _start_sniffer(interface: str, channel: str, torque_id: int, priority: int,
+                   env: Mapping[str, str], out: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', interface,
+         '--channel', channel, '--bitrate', str(BUS_BITRATE), '--torque-id', hex(torque_id),
+         '--sched-priority', str(priority), '--out', str(out)],
+        env=dict(env), stdout=subprocess.DEVNULL, start_new_session=True)
+
+
+def _start_floor(rate: float, env: Mapping[str, str], out: Path, priority: int) -> list[Any]:
     procs = []
-    base = [sys.executable, '-m', 'wmds_bringup.bench_floor']
+    base = [sys.executable, '-m', 'wmds_bringup.bench_floor', '--sched-priority', str(priority)]
     for role in (['sink', '--out', str(out)], ['relay', '--stage', '2'],
                  ['relay', '--stage', '1']):
         procs.append(subprocess.Popen(base + role, env=dict(env), stdout=subprocess.DEVNULL,
@@ -231,7 +178,7 @@ def _start_floor(rate: float, env: Mapping[str, str], out: Path) -> list[Any]:
     return procs
 
 
-def _stop_floor(procs: list[Any]) -> None:
+def _stop_processes(procs: list[Any]) -> None:
     import signal
     for p in procs[::-1]:
         if p.poll() is None:
@@ -269,25 +216,28 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     shared = profile.for_node('can_bridge')
     torque_id = int(shared.get('inverter_rx_ids', [0x201])[0])
     floor_out = tmp / f'floor_{rate:g}.json'
-    floor = _start_floor(rate, env, floor_out)
-    probe = BenchProbe(domain)
-    sniffer = CanSniffer(plan.can_interface, plan.can_channel, torque_id, 1.0 / rate)
+    # The floor's hops and the CAN reader at the priority of the chain's nodes (one
+    # place: the profile).
+    chain_priority = int(profile.for_node('mca')['sched_priority'])
+    floor = _start_floor(rate, env, floor_out, chain_priority)
+    probe = _diagnostics_probe(domain)
+    sniff_out = tmp / f'sniff_{rate:g}.json'
+    sniffer = _start_sniffer(plan.can_interface, plan.can_channel, torque_id, chain_priority,
+                             env, sniff_out)
     runner = GraphRunner(plan, profile.path, env=env, quiet_nodes=not verbose)
     marks: dict[str, Any] = {}
 
     def start() -> None:
         time.sleep(2.0)  # past the start transient
         marks['t0'] = time.monotonic()
+        marks['wall0'] = time.time()
         marks['cpu0'] = {n: _cpu_seconds(p.pid) for n, p in runner.processes.items()}
-        probe.measuring = True
-        sniffer.measuring = True
 
     def stop() -> None:
         if 't0' not in marks:
             return
-        probe.measuring = False
-        sniffer.measuring = False
         marks['t1'] = time.monotonic()
+        marks['wall1'] = time.time()
         marks['cpu1'] = {n: _cpu_seconds(p.pid) for n, p in runner.processes.items()}
         marks['bridge'] = probe.values('can_bridge')
         marks['recorder'] = probe.values('recorder')
@@ -297,9 +247,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
         result = runner.run(duration=duration + 2.0, wait_done=False, on_playing=start,
                             before_stop=stop)
     finally:
-        sniffer.close()
         probe.close()
-        _stop_floor(floor)
+        _stop_processes([sniffer, *floor])
     figures: dict[str, Any] = {'rate_hz': rate, 'session_exit_code': int(result.code)}
     if result.code != 0:
         figures['session_problem'] = result.reason
@@ -311,26 +260,39 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     for key in ('p50', 'p99', 'max'):
         if key in latency:
             figures[f'latency_input_to_can_{key}_ms'] = latency[key]
-    cmd = percentiles(probe.cmd_latency_ms)
-    for key in ('p50', 'p99', 'max'):
-        if key in cmd:
-            figures[f'latency_input_to_wheel_cmd_{key}_ms'] = cmd[key]
     if floor_out.is_file():
         floor_lat = percentiles(json.loads(floor_out.read_text())['latencies_ms'][
             int(2 * rate):])  # drop the floor's first 2 s (discovery)
         for key in ('p50', 'p99', 'max'):
             if key in floor_lat:
                 figures[f'floor_{key}_ms'] = floor_lat[key]
-    p99 = figures.get('latency_input_to_can_p99_ms', figures.get(
-        'latency_input_to_wheel_cmd_p99_ms'))
+    p99 = figures.get('latency_input_to_can_p99_ms')
     if p99 is not None and figures.get('floor_p99_ms'):
         figures['latency_p99_over_floor'] = p99 / figures['floor_p99_ms']
-    lost = len(probe.input_stamps - probe.cmd_stamps)
-    figures['missed_cycles'] = sniffer.missed
-    figures['chain_lost_samples'] = lost
-    figures['torque_frame_longest_gap_ms'] = sniffer.longest_gap * 1e3
-    figures['can_frames_per_s'] = sniffer.frames / window
-    figures['can_bus_load_pct'] = 100.0 * sniffer.bits / window / BUS_BITRATE
+    wall0, wall1 = marks['wall0'], marks['wall1']
+    seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
+    stalls = [s for s in seen if s.of_the_host]
+    queued = [s for s in seen if not s.of_the_host]
+    figures['platform_stalls'] = len(stalls)
+    figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
+    figures['queued_stalls'] = len(queued)
+    figures['queued_stall_max_ms'] = max((s.late for s in queued), default=0.0) * 1e3
+    if sniff_out.is_file():
+        bus = BusRecord.from_json(json.loads(sniff_out.read_text()))
+        missed, longest, gaps = missed_cycles(bus.torque_times, 1.0 / rate, wall0, wall1)
+        frames, bits = bus.totals(wall0, wall1)
+        span = math.floor(wall1 / BIN) * BIN - math.ceil(wall0 / BIN) * BIN  # whole bins
+        figures['missed_cycles'] = missed
+        figures['missed_cycles_in_platform_stalls'] = missed_in_stalls(gaps, stalls)
+        figures['torque_frame_longest_gap_ms'] = longest * 1e3
+        figures['can_frames_per_s'] = frames / span
+        figures['can_bus_load_pct'] = 100.0 * bits / span / BUS_BITRATE
+    if result.trip_explained_by is not None:
+        figures['trip_after_platform_stall_ms'] = result.trip_explained_by.late * 1e3
+    if options.record is not None and Path(options.record).is_file():
+        # the last 0.1 s of input may still have been on its way when measuring stopped
+        figures['chain_lost_samples'] = chain_lost_samples(Path(options.record), wall0,
+                                                           wall1 - 0.1)
     figures['cpu_percent'] = {n: 100.0 * (marks['cpu1'][n] - marks['cpu0'][n]) / window
                               for n in marks['cpu0']}
     dropped = marks['recorder'].get('dropped_total')
@@ -396,12 +358,15 @@ def print_table(result: dict[str, Any]) -> None:
     rows = [('input-to-CAN latency p50 [ms]', 'latency_input_to_can_p50_ms'),
             ('input-to-CAN latency p99 [ms]', 'latency_input_to_can_p99_ms'),
             ('input-to-CAN latency max [ms]', 'latency_input_to_can_max_ms'),
-            ('input-to-wheel_cmd p50 [ms]', 'latency_input_to_wheel_cmd_p50_ms'),
-            ('input-to-wheel_cmd p99 [ms]', 'latency_input_to_wheel_cmd_p99_ms'),
             ('floor (3 hops) p50 [ms]', 'floor_p50_ms'),
             ('floor (3 hops) p99 [ms]', 'floor_p99_ms'),
             ('p99 / floor p99 [-]', 'latency_p99_over_floor'),
             ('missed cycles', 'missed_cycles'),
+            ('  of them in platform stalls', 'missed_cycles_in_platform_stalls'),
+            ('platform stalls (host)', 'platform_stalls'),
+            ('worst platform stall [ms]', 'platform_stall_max_ms'),
+            ('probe waits behind RT load', 'queued_stalls'),
+            ('worst such wait [ms]', 'queued_stall_max_ms'),
             ('input samples lost in the chain', 'chain_lost_samples'),
             ('longest torque-frame gap [ms]', 'torque_frame_longest_gap_ms'),
             ('CAN frames/s', 'can_frames_per_s'),

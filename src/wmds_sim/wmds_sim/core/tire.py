@@ -192,6 +192,15 @@ def _magic(b: float, c: float, d: float, e: float, x: float) -> float:
     return d * math.sin(c * math.atan(bx - e * (bx - math.atan(bx))))
 
 
+def _pure_force(mu: float, stiffness: float, c: float, e: float, slip: float, fz: float
+                ) -> float:
+    """Magic Formula force of one direction: peak D = μ·F_z, B from the slip stiffness."""
+    d = mu * fz
+    if d <= 0.0 or stiffness <= 0.0:
+        return 0.0
+    return _magic(stiffness / (c * d), c, d, e, slip)
+
+
 def pure_longitudinal(tire: TireParams, kappa: float, fz: float) -> float:
     """Longitudinal force under pure longitudinal slip.
 
@@ -212,11 +221,7 @@ def pure_longitudinal(tire: TireParams, kappa: float, fz: float) -> float:
     if fz <= 0.0:
         return 0.0
     mux, _ = tire.peak_friction(fz)
-    d = mux * fz
-    k = tire.slip_stiffness(fz)
-    if d <= 0.0 or k <= 0.0:
-        return 0.0
-    return _magic(k / (tire.pcx1 * d), tire.pcx1, d, tire.pex1, kappa)
+    return _pure_force(mux, tire.slip_stiffness(fz), tire.pcx1, tire.pex1, kappa, fz)
 
 
 def pure_lateral(tire: TireParams, alpha: float, fz: float) -> float:
@@ -239,11 +244,7 @@ def pure_lateral(tire: TireParams, alpha: float, fz: float) -> float:
     if fz <= 0.0:
         return 0.0
     _, muy = tire.peak_friction(fz)
-    d = muy * fz
-    k = tire.cornering_stiffness(fz)
-    if d <= 0.0 or k <= 0.0:
-        return 0.0
-    return _magic(k / (tire.pcy1 * d), tire.pcy1, d, tire.pey1, alpha)
+    return _pure_force(muy, tire.cornering_stiffness(fz), tire.pcy1, tire.pey1, alpha, fz)
 
 
 def combined_forces(tire: TireParams, kappa: float, alpha: float, fz: float

@@ -1,0 +1,75 @@
+"""The benchmark's CAN reader: a real process on a real python-can bus, and its arithmetic."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import pytest
+from wmds_bringup.can_sniffer import BusRecord, FRAME_OVERHEAD_BITS, missed_cycles
+from wmds_common.canbus import open_bus
+from wmds_common.testing import unique_can_channel
+
+TORQUE_ID = 0x201
+
+
+def test_a_gap_misses_the_cycles_it_spans() -> None:
+    times = [0.000, 0.005, 0.010, 0.040, 0.045]  # 30 ms gap: 5 cycles missing at 5 ms
+    missed, longest, gaps = missed_cycles(times, 0.005, 0.0, 1.0)
+    assert missed == 5
+    assert longest == pytest.approx(0.030)
+    assert gaps == [(0.010, 0.040, 5)]
+    assert missed_cycles(times, 0.005, 0.041, 1.0)[0] == 0  # the gap is outside the window
+    assert missed_cycles([0.0, 0.007], 0.005, 0.0, 1.0)[0] == 0  # 1.4 periods: jitter
+
+
+def test_only_the_torque_setpoints_of_one_inverter_are_timed() -> None:
+    record = BusRecord()
+    record.add(1.00, TORQUE_ID, bytes([0x90, 0, 0]), 3, TORQUE_ID)
+    record.add(1.01, TORQUE_ID, bytes([0x31, 0, 0]), 3, TORQUE_ID)  # another register
+    record.add(1.02, 0x202, bytes([0x90, 0, 0]), 3, TORQUE_ID)      # another inverter
+    assert record.torque_times == [1.00]
+    assert record.totals(0.9, 1.2) == (3, 3 * (FRAME_OVERHEAD_BITS + 24))
+    assert BusRecord.from_json(json.loads(json.dumps(record.to_json()))) == record
+
+
+def test_the_sniffer_process_times_the_frames_another_process_sends(tmp_path: Path) -> None:
+    channel = unique_can_channel()
+    out = tmp_path / 'sniff.json'
+    sniffer = subprocess.Popen(
+        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'udp_multicast',
+         '--channel', channel, '--torque-id', hex(TORQUE_ID), '--out', str(out)])
+    bus = open_bus({'can_interface': 'udp_multicast', 'can_channel': channel,
+                    'can_bitrate': 500_000})
+    try:
+        time.sleep(1.5)  # the sniffer joins the group
+        sent: list[float] = []
+        for i in range(40):
+            if i == 20:
+                time.sleep(0.1)  # the sender misses about 20 cycles of 5 ms
+            bus.send(can.Message(arbitration_id=TORQUE_ID, data=[0x90, i, 0],
+                                 is_extended_id=False))
+            bus.send(can.Message(arbitration_id=0x181, data=[0x30, 0, 0, 0],
+                                 is_extended_id=False))
+            sent.append(time.time())
+            time.sleep(0.005)
+        time.sleep(0.3)
+    finally:
+        bus.shutdown()
+        sniffer.send_signal(signal.SIGINT)
+        sniffer.wait(20)
+    record = BusRecord.from_json(json.loads(out.read_text()))
+    assert len(record.torque_times) == 40
+    frames, bits = record.totals(sent[0] - 1.0, sent[-1] + 1.0)
+    assert frames == 80 and bits == 40 * (FRAME_OVERHEAD_BITS + 24) + 40 * (
+        FRAME_OVERHEAD_BITS + 32)
+    missed, longest, gaps = missed_cycles(record.torque_times, 0.005, sent[0] - 1.0,
+                                          sent[-1] + 1.0)
+    # the 100 ms pause is one gap of at least 19 missed cycles (the sleeps add jitter)
+    assert longest >= 0.1
+    assert any(n >= 19 for _, _, n in gaps), gaps

@@ -18,7 +18,8 @@ from pathlib import Path
 import signal
 
 import pytest
-from wmds_bringup.graph_testing import read_bag, rerun_after_platform_stalls, run_wmds, start_wmds
+from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds,
+                                        start_wmds, tolerant_profile)
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
 ALL_NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
@@ -41,9 +42,13 @@ def test_bad_arguments_are_refused_before_anything_starts() -> None:
 @pytest.mark.graph
 @pytest.mark.slow
 @pytest.mark.parametrize('victim', ['mca', 'plant'])
-def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str) -> None:
+def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str,
+                                                                    tmp_path: Path) -> None:
+    profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
+
     def attempt() -> tuple[int, str]:
-        session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+        session = start_wmds(['run', '--profile', str(profile),
+                              '--maneuver', 't_junction', '--scaling', '0.5',
                               '--duration', '60',
                               '--can-channel', unique_can_channel()], _env())
         try:
@@ -68,10 +73,12 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str)
 @pytest.mark.slow
 def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
     attempts = iter(range(1, 100))
+    profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
     def attempt() -> tuple[int, Path, list[str]]:
         bag = tmp_path / f'session_{next(attempts)}.mcap'
-        session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+        session = start_wmds(['run', '--profile', str(profile),
+                              '--maneuver', 't_junction', '--scaling', '0.5',
                               '--record', str(bag), '--duration', '60',
                               '--can-channel', unique_can_channel()], _env())
         try:

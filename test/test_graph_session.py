@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from wmds_bringup.graph_testing import read_bag, rerun_after_platform_stalls, run_wmds, series
+from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds, series,
+                                        tolerant_profile)
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -46,13 +47,18 @@ T_JUNCTION_SCALING = '0.5'
 
 
 def _session(tmp: Path, *args: str) -> dict[str, Any]:
-    """One session; again if a stall of the whole machine tripped it (graph_testing)."""
+    """One session, time-outs x 5; again if a stall of the machine still tripped it.
+
+    See wmds_bringup.graph_testing: these tests are functional, the profile's 50 ms
+    are proven by the watchdog's tests and measured by ``wmds bench``.
+    """
     attempts = iter(range(1, 100))
+    profile = tolerant_profile(tmp)
 
     def attempt() -> dict[str, Any]:
         bag = tmp / f'session_{next(attempts)}.mcap'
-        code, output = run_wmds(['run', '--record', str(bag), '--can-channel',
-                                 unique_can_channel(), *args],
+        code, output = run_wmds(['run', '--profile', str(profile), '--record', str(bag),
+                                 '--can-channel', unique_can_channel(), *args],
                                 graph_env(unique_domain_id()), timeout=900.0)
         return {'code': code, 'output': output, 'bag': bag,
                 'topics': read_bag(bag) if bag.is_file() else {}}

@@ -22,7 +22,7 @@ import sys
 import time
 
 import pytest
-from wmds_bringup.graph_testing import rerun_after_platform_stalls
+from wmds_bringup.graph_testing import rerun_after_platform_stalls, tolerant_profile
 import wmds_bringup.netns as netns
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,12 +94,13 @@ def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_dom
     env = _env(ros_domain)
     prefix = ' '.join(hosts.exec_prefix(1))
     attempts = iter(range(1, 100))
+    profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
     def attempt() -> tuple[subprocess.CompletedProcess[str], Path]:
         bag = tmp_path / f'session_{next(attempts)}.mcap'
         cmd = (hosts.exec_prefix(0)
-               + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--maneuver', 't_junction',
-                  '--scaling', '0.5',
+               + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--profile', str(profile),
+                  '--maneuver', 't_junction', '--scaling', '0.5',
                   '--setup', 'dynCLC', '--record', str(bag), '--duration', '12', '--quiet']
                + [f'--prefix={node}:{prefix}' for node in SIM_NODES])
         return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400,

@@ -467,8 +467,15 @@ class GraphRunner:
         except ValueError:
             return
         time.sleep(0.1)  # the probes' lines of a stall that just ended
-        stall = stall_explaining(monitor.stalls(), trip_time)
+        stalls = monitor.stalls()
+        stall = stall_explaining(stalls, trip_time)
         if stall is None:
+            near = [x for x in stalls if trip_time - 1.0 <= x.end <= trip_time + 0.1]
+            if near:
+                self.say('stalls of this machine in the second before the trip (none '
+                         'explains it): ' + ', '.join(
+                             f'{"host" if x.of_the_host else "queued"} {x.late * 1e3:.0f} ms '
+                             f'at {x.end - trip_time:+.2f} s' for x in near))
             return
         self.result.trip_explained_by = stall
         after = trip_time - stall.end

@@ -16,6 +16,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -42,6 +43,13 @@ class BackgroundNode:
         while self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
+            except InvalidHandle:
+                # An entity destroyed from another thread while this one built its
+                # wait set (the runner drops its heartbeat subscription once the graph
+                # is up; a client goes after its call). Seen once: the thread died and
+                # the runner waited 60 s on a stale /safety/state. The next turn builds
+                # the wait set without it.
+                continue
             except Exception:  # noqa: BLE001 - the context went down under us
                 if not self.context.ok():
                     return

@@ -12,12 +12,21 @@ to 21 m/s (``wmds analyze --maneuver t_junction --duration 60``), beyond the
 prototype profile's workspace (±100 m) and ``max_speed`` (15 m/s): the watchdog
 rightly trips. At k = 0.5 (the profile's low-pass) the base peaks near 47 m at
 7.7 m/s and is back within a few metres after 40 s.
+
+The demo runs the shipped profile, 50 ms time-outs and all. On a machine whose
+host pauses its CPUs (this project's VM, README.md "When the machine stalls") the
+watchdog may trip on such a pause; ``wmds run`` names it, and the demo runs the
+session again, up to ``DEMO_ATTEMPTS`` in all.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+#: Sessions of one demo at most: a session that trips after a pause of the host
+#: (``wmds run``: ``platform stall at the trip``) is run again; any other end is final.
+DEMO_ATTEMPTS = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,15 +44,22 @@ def main(args: argparse.Namespace) -> int:
     """Run the demo session and its report; print where they are."""
     import json
 
-    from .run import execute
+    from .run import execute_session
     out = Path(args.out).absolute()
     out.mkdir(parents=True, exist_ok=True)
     bag = out / 'session.mcap'
-    if bag.exists():
-        bag.unlink()  # a demo session is always a fresh one
     args.record = bag
     report = out / 'report'
-    code = execute(args, report=report)
+    for attempt in range(1, DEMO_ATTEMPTS + 1):
+        if bag.exists():
+            bag.unlink()  # a demo session is always a fresh one
+        code, result = execute_session(args, report=report)
+        stall = result.trip_explained_by if result is not None else None
+        if stall is None or attempt == DEMO_ATTEMPTS:
+            break
+        print(f'\ndemo: the session tripped {stall.late * 1e3:.0f} ms into a pause of this '
+              f'machine (see above), not of the graph; again (attempt {attempt + 1} of '
+              f'{DEMO_ATTEMPTS})\n', flush=True)
     summary = report / 'summary.json'
     print()
     print(f'session bag : {bag}' + ('' if bag.is_file() else '  (missing)'))

@@ -17,7 +17,10 @@ import shlex
 import signal
 import subprocess
 import sys
-from typing import Any
+from typing import Any, TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..graph import SessionResult
 
 MANEUVERS = 't_junction|t_junction_6|eight_track|eight_track_slow|urban|csv:PATH|mcap:PATH'
 PROFILES = 'prototype|full_scale_bc|full_scale_wc|mbs_study|FILE.yaml'
@@ -152,6 +155,15 @@ def run_report(bag: Path, out: Path) -> int:
 
 def execute(args: argparse.Namespace, report: Path | None = None) -> int:
     """Plan, run and report one session; return the exit code."""
+    return execute_session(args, report)[0]
+
+
+def execute_session(args: argparse.Namespace, report: Path | None = None
+                    ) -> tuple[int, SessionResult | None]:
+    """Plan, run and report one session; return the exit code and how it ended.
+
+    The result is None when the session was refused before it started.
+    """
     from wmds_common.core.profiles import ProfileError
 
     from ..core.session import SessionError
@@ -161,7 +173,7 @@ def execute(args: argparse.Namespace, report: Path | None = None) -> int:
         prefixes = parse_prefixes(args.prefix)
     except (SessionError, ProfileError) as exc:
         print(f'wmds run: {exc}', file=sys.stderr)
-        return int(ExitCode.USAGE)
+        return int(ExitCode.USAGE), None
     bag = plan.node('recorder').overrides.get(RECORDER_PATH_PARAM) \
         if 'recorder' in plan.names else None
     if bag is not None:
@@ -191,7 +203,7 @@ def execute(args: argparse.Namespace, report: Path | None = None) -> int:
             code = code or int(ExitCode.FAILED)
         else:
             runner.say(f'report: {report}')
-    return code
+    return code, result
 
 
 def main(args: argparse.Namespace) -> int:

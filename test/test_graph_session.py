@@ -47,7 +47,7 @@ T_JUNCTION_SCALING = '0.5'
 
 
 def _session(tmp: Path, *args: str) -> dict[str, Any]:
-    """One session, time-outs x 5; again if a stall of the machine still tripped it.
+    """One session, time-outs x TEST_TIMEOUT_FACTOR; again if a host stall still tripped it.
 
     See wmds_bringup.graph_testing: these tests are functional, the profile's 50 ms
     are proven by the watchdog's tests and measured by ``wmds bench``.

@@ -25,6 +25,8 @@ def test_every_supervision_timeout_is_scaled_and_nothing_else(tmp_path: Path) ->
     assert changed == {(node, name) for name, nodes in SUPERVISION_TIMEOUTS.items()
                        for node in nodes}
     assert scaled.for_node('watchdog')['heartbeat_timeout'] == pytest.approx(0.25)
+    assert load_profile(tolerant_profile(tmp_path)).for_node('watchdog')[
+        'heartbeat_timeout'] == pytest.approx(0.05 * graph_testing.TEST_TIMEOUT_FACTOR)
 
 
 def test_a_timeout_not_where_it_is_listed_is_refused(tmp_path: Path,

@@ -55,6 +55,10 @@ PLATFORM_STALL_AT_TRIP = 'platform stall at the trip'
 #: Nodes whose heartbeat is awaited before the next ones start (see GraphRunner.start).
 START_BEFORE_THE_REST = ('plant',)
 
+#: How long the watchdog must have been ready to arm, without a break, before the
+#: runner arms it [s] (see GraphRunner.wait_until_up).
+READY_SETTLE = 1.0
+
 
 class ExitCode(enum.IntEnum):
     """Exit codes of ``wmds run`` (and ``wmds demo``)."""
@@ -514,8 +518,22 @@ class GraphRunner:
         self.say(f'every node is up ({len(self.processes)} heartbeats)')
         monitor.stop_heartbeats()  # ~1400 messages/s: from here on the watchdog's job
         if 'watchdog' in self.processes:
-            self._wait(lambda: (monitor.state() is not None and monitor.state().ready),
-                       60.0, 'the watchdog to be ready to arm',
+            # Ready for READY_SETTLE without a break: a node's first ERROR (mca: no
+            # /wmds/odom yet, because its reader matched the plant after its first
+            # input) can reach the watchdog just after its first heartbeat did, and
+            # would trip a watchdog armed in between.
+            since: list[float] = []
+
+            def settled() -> bool:
+                view = monitor.state()
+                if view is None or not view.ready:
+                    since.clear()
+                    return False
+                if not since:
+                    since.append(time.monotonic())
+                return time.monotonic() - since[0] >= READY_SETTLE
+
+            self._wait(settled, 60.0, 'the watchdog to be ready to arm',
                        lambda: f'watchdog: {monitor.state().message if monitor.state() else "-"}')
 
     def arm(self, timeout: float = 30.0) -> None:

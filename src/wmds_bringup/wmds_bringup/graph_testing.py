@@ -54,8 +54,9 @@ SUPERVISION_TIMEOUTS = {
     'cmd_timeout': ('can_bridge',), 'reply_timeout': ('can_bridge',),
     'inverter_can_timeout_ms': ('/**',), 'relay_timeout_ms': ('/**',)}
 
-#: Time-out factor of the whole-graph tests: 50 ms become 250 ms.
-TEST_TIMEOUT_FACTOR = 5.0
+#: Time-out factor of the whole-graph tests: 50 ms become 500 ms. x5 was not enough:
+#: once the watchdog's own loop came 160 ms late (> 150 ms) in a CI run.
+TEST_TIMEOUT_FACTOR = 10.0
 
 #: Sessions of one test at most, when the machine stalls (see the module's docstring).
 SESSION_ATTEMPTS = 3

@@ -21,9 +21,10 @@ schedstat``: time spent runnable but waiting for the CPU):
   Only these explain a trip (:func:`stall_explaining`).
 - *queued*: the probe woke on time and then waited. Something in this kernel
   outranked SCHED_FIFO 95: on Linux >= 6.12 the fair server, which takes up to
-  50 ms a second for time-shared tasks once real-time ones have starved them.
-  That is real-time load too high for the machine (the graph and whatever else
-  runs real-time), not the host's doing.
+  50 ms a second for time-shared tasks once real-time ones have starved them
+  (the real-time load is too high for the machine), or a long stretch of kernel
+  work that does not preempt (seen here: 154 ms, both CPUs, during a test run).
+  Not the host's doing; it explains no trip.
 
 Measured on the project's 2-core Firecracker VM, idle, for 180 s (a C version
 of the probe gives the same): 46 wake-ups late by more than 5 ms, the worst

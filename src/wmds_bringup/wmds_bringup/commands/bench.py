@@ -216,6 +216,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     shared = profile.for_node('can_bridge')
     torque_id = int(shared.get('inverter_rx_ids', [0x201])[0])
     floor_out = tmp / f'floor_{rate:g}.json'
+    for stale in (Path(options.record), floor_out, tmp / f'sniff_{rate:g}.json'):
+        stale.unlink(missing_ok=True)  # of the previous session at this rate
     # The floor's hops and the CAN reader at the priority of the chain's nodes (one
     # place: the profile).
     chain_priority = int(profile.for_node('mca')['sched_priority'])
@@ -301,6 +303,74 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     return figures
 
 
+#: How the figures of several sessions at one rate combine (see measure_through_stalls).
+_SUMMED = ('window_s', 'missed_cycles', 'missed_cycles_in_platform_stalls', 'platform_stalls',
+           'queued_stalls', 'chain_lost_samples', 'recorder_dropped')
+_WORST = ('latency_input_to_can_p99_ms', 'latency_input_to_can_max_ms', 'floor_p99_ms',
+          'floor_max_ms', 'latency_p99_over_floor', 'platform_stall_max_ms',
+          'queued_stall_max_ms', 'torque_frame_longest_gap_ms')
+_WEIGHTED = ('latency_input_to_can_p50_ms', 'floor_p50_ms', 'can_frames_per_s',
+             'can_bus_load_pct')
+#: Sessions at one rate at most.
+MAX_SESSIONS = 10
+
+
+def combine_sessions(sessions: list[dict[str, Any]]) -> dict[str, Any]:
+    """One rate's figures from several sessions: counts summed, the worst percentiles.
+
+    p99 and max are the worst session's (not a pooled percentile), p50, frame
+    rates and CPU the window-weighted means.
+    """
+    if len(sessions) == 1:
+        return {**sessions[0], 'sessions': 1}
+    measured = [f for f in sessions if f.get('window_s')]
+    out: dict[str, Any] = {'rate_hz': sessions[0]['rate_hz'], 'sessions': len(sessions),
+                           'session_exit_code': sessions[-1]['session_exit_code'],
+                           'session_ends': [f.get('session_problem', 'complete')
+                                            for f in sessions]}
+    if sessions[-1].get('session_problem'):
+        out['session_problem'] = sessions[-1]['session_problem']
+    total = sum(f['window_s'] for f in measured)
+    for key in _SUMMED:
+        if any(key in f for f in measured):
+            out[key] = sum(f.get(key, 0) for f in measured)
+    for key in _WORST:
+        if any(key in f for f in measured):
+            out[key] = max(f[key] for f in measured if key in f)
+    for key in _WEIGHTED:
+        have = [f for f in measured if key in f]
+        if have:
+            out[key] = sum(f[key] * f['window_s'] for f in have) / sum(
+                f['window_s'] for f in have)
+    nodes = {n for f in measured for n in f.get('cpu_percent', {})}
+    if total > 0:
+        out['cpu_percent'] = {n: sum(f.get('cpu_percent', {}).get(n, 0.0) * f['window_s']
+                                     for f in measured) / total for n in nodes}
+    return out
+
+
+def measure_through_stalls(rate: float, duration: float, profile_name: str, verbose: bool,
+                           tmp: Path) -> dict[str, Any]:
+    """``duration`` [s] of measuring at ``rate``, over more sessions if the host stalls.
+
+    A session that trips after a stall of the host (``wmds run``: platform stall at
+    the trip) is followed by another one for the time still missing (at most
+    :data:`MAX_SESSIONS`); any other end is final.
+    """
+    sessions: list[dict[str, Any]] = []
+    measured = 0.0
+    while len(sessions) < MAX_SESSIONS:
+        figures = measure_rate(rate, duration - measured, profile_name, verbose, tmp)
+        sessions.append(figures)
+        measured += figures.get('window_s', 0.0)
+        if 'trip_after_platform_stall_ms' not in figures or duration - measured < 5.0:
+            break
+        print(f'bench: the {rate:g} Hz session tripped after a host stall of '
+              f'{figures["trip_after_platform_stall_ms"]:.0f} ms; another one for the '
+              f'{duration - measured:.0f} s still to measure', flush=True)
+    return combine_sessions(sessions)
+
+
 def trip_latencies() -> dict[str, Any]:
     """Trip latencies: wmds_safety's benchmark (python -m wmds_safety.trip_bench)."""
     from wmds_safety.trip_bench import trip_latencies as measure
@@ -372,7 +442,8 @@ def print_table(result: dict[str, Any]) -> None:
             ('CAN frames/s', 'can_frames_per_s'),
             ('CAN bus load at 500 kbit/s [%]', 'can_bus_load_pct'),
             ('recorder dropped', 'recorder_dropped'),
-            ('measured window [s]', 'window_s')]
+            ('measured window [s]', 'window_s'),
+            ('sessions', 'sessions')]
     width = max(len(r[0]) for r in rows) + 2
     print(f'{"":<{width}}' + ''.join(f'{c + " Hz":>14}' for c in cols))
     for label, key in rows:
@@ -400,7 +471,8 @@ def main(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix='wmds-bench-') as tmpdir:
         tmp = Path(tmpdir)
         for rate in rates:
-            figures = measure_rate(rate, args.duration, args.profile, args.verbose, tmp)
+            figures = measure_through_stalls(rate, args.duration, args.profile, args.verbose,
+                                             tmp)
             result['rates'][f'{rate:g}'] = figures
             if figures.get('session_exit_code'):
                 code = 1

@@ -1,0 +1,44 @@
+"""wmds bench: how the figures of several sessions at one rate combine."""
+
+from __future__ import annotations
+
+import pytest
+from wmds_bringup.commands.bench import combine_sessions, missed_in_stalls
+from wmds_common.stall_monitor import Stall
+
+
+def _session(window: float, missed: int, p50: float, p99: float, cpu: float,
+             problem: str = '') -> dict:
+    figures = {'rate_hz': 200.0, 'session_exit_code': 4 if problem else 0,
+               'window_s': window, 'missed_cycles': missed,
+               'latency_input_to_can_p50_ms': p50, 'latency_input_to_can_p99_ms': p99,
+               'cpu_percent': {'mca': cpu}}
+    if problem:
+        figures['session_problem'] = problem
+    return figures
+
+
+def test_counts_add_up_the_worst_p99_is_kept_and_means_are_weighted_by_window() -> None:
+    first = _session(100.0, 3, 2.0, 4.0, 10.0, problem='tripped: heartbeat lost')
+    second = _session(300.0, 1, 3.0, 6.0, 20.0)
+    out = combine_sessions([first, second])
+    assert out['sessions'] == 2
+    assert out['window_s'] == 400.0
+    assert out['missed_cycles'] == 4
+    assert out['latency_input_to_can_p99_ms'] == 6.0
+    assert out['latency_input_to_can_p50_ms'] == pytest.approx((200.0 + 900.0) / 400.0)
+    assert out['cpu_percent']['mca'] == pytest.approx((1000.0 + 6000.0) / 400.0)
+    assert out['session_ends'] == ['tripped: heartbeat lost', 'complete']
+    assert out['session_exit_code'] == 0 and 'session_problem' not in out
+
+
+def test_one_session_is_its_own_figures() -> None:
+    only = _session(60.0, 0, 2.0, 4.0, 10.0)
+    assert combine_sessions([only]) == {**only, 'sessions': 1}
+
+
+def test_a_missed_cycle_counts_as_the_hosts_only_when_its_gap_meets_a_stall() -> None:
+    gaps = [(10.000, 10.060, 11), (20.000, 20.010, 1)]
+    stall = Stall(end=10.05, late=0.04, cpu=0)  # 10.01 .. 10.05, inside the first gap
+    assert missed_in_stalls(gaps, [stall]) == 11
+    assert missed_in_stalls(gaps, []) == 0

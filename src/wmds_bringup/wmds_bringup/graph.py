@@ -38,8 +38,8 @@ from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 from wmds_common.background import BackgroundNode
 from wmds_common.process import NodeProcess
-from wmds_common.stall_monitor import (Stall, stall_explaining, StallMonitor, summarise,
-                                       TIMING_TRIP_CAUSES)
+from wmds_common.stall_monitor import (of_the_host, Stall, stall_explaining, StallMonitor,
+                                       summarise, TIMING_TRIP_CAUSES)
 import wmds_common.topics as topics
 
 from .core.session import SessionPlan
@@ -478,7 +478,8 @@ class GraphRunner:
             if near:
                 self.say('stalls of this machine in the second before the trip (none '
                          'explains it): ' + ', '.join(
-                             f'{"host" if x.of_the_host else "queued"} {x.late * 1e3:.0f} ms '
+                             f'{"host" if of_the_host(x, stalls) else "queued"} '
+                             f'{x.late * 1e3:.0f} ms '
                              f'at {x.end - trip_time:+.2f} s' for x in near))
             return
         self.result.trip_explained_by = stall

@@ -9,7 +9,7 @@ import sys
 import time
 
 import pytest
-from wmds_common.stall_monitor import Stall, stall_explaining, StallMonitor, summarise
+from wmds_common.stall_monitor import of_the_host, Stall, stall_explaining, StallMonitor, summarise
 
 
 def test_a_stopped_probe_reports_a_stall_of_the_time_it_was_held() -> None:
@@ -113,3 +113,18 @@ def test_the_longest_of_several_explaining_stalls_is_named() -> None:
 def test_by_default_a_stall_of_a_few_ms_explains_no_trip() -> None:
     assert stall_explaining([Stall(1.0, 0.008, 0)], 1.0) is None
     assert stall_explaining([Stall(1.0, 0.03, 0)], 1.0) is not None
+
+
+def test_a_wait_beside_a_host_stall_on_the_other_cpu_is_the_hosts() -> None:
+    """Lock-holder preemption: CPU 0 waits for CPU 1, which the host took."""
+    host = Stall(end=50.19, late=0.187, cpu=1)
+    beside = Stall(end=50.18, late=0.181, cpu=0, queued=0.180)
+    alone = Stall(end=60.0, late=0.04, cpu=0, queued=0.039)
+    same_cpu = Stall(end=50.19, late=0.05, cpu=1, queued=0.05)
+    stalls = [host, beside, alone, same_cpu]
+    assert of_the_host(beside, stalls)
+    assert not of_the_host(alone, stalls)
+    assert not of_the_host(same_cpu, [same_cpu])
+    assert stall_explaining(stalls, 60.0) is None
+    assert stall_explaining([beside, host], 50.19) is host
+    assert stall_explaining([beside, Stall(50.18, 0.01, 1)], 50.18) is beside

@@ -24,7 +24,11 @@ schedstat``: time spent runnable but waiting for the CPU):
   50 ms a second for time-shared tasks once real-time ones have starved them
   (the real-time load is too high for the machine), or a long stretch of kernel
   work that does not preempt (seen here: 154 ms, both CPUs, during a test run).
-  Not the host's doing; it explains no trip.
+  Not the host's doing, with one exception: a wait on one CPU while the other
+  CPU's probe saw a host stall (:func:`of_the_host`). That is the virtual
+  machine's lock-holder preemption: this CPU spins on a lock, or waits for an
+  answer, held by the CPU that the host took (seen here: 181 ms queued on CPU 0
+  beside 187 ms of the host on CPU 1).
 
 Measured on the project's 2-core Firecracker VM, idle, for 180 s (a C version
 of the probe gives the same): 46 wake-ups late by more than 5 ms, the worst
@@ -58,7 +62,8 @@ import time
 
 from .realtime import apply_sched_priority
 
-__all__ = ['Stall', 'StallMonitor', 'stall_explaining', 'summarise', 'EXPLAINS_TRIP',
+__all__ = ['Stall', 'StallMonitor', 'of_the_host', 'stall_explaining', 'summarise',
+           'EXPLAINS_TRIP',
            'TIMING_TRIP_CAUSES']
 
 #: Trip causes (wmds_safety TripCause values) that a stall of the whole machine can
@@ -100,6 +105,18 @@ class Stall:
         return self.end - self.late
 
 
+def of_the_host(stall: Stall, stalls: Iterable[Stall]) -> bool:
+    """Whether ``stall`` is the host's: its own kind, or a wait beside a host stall.
+
+    A queued stall counts when it overlaps, in time, a host stall on another CPU
+    (see the module's docstring).
+    """
+    if stall.of_the_host:
+        return True
+    return any(o.of_the_host and o.cpu != stall.cpu and o.start <= stall.end
+               and stall.start <= o.end for o in stalls)
+
+
 def stall_explaining(stalls: Iterable[Stall], trip_time: float,
                      min_late: float = EXPLAINS_TRIP, aftermath: float = AFTERMATH
                      ) -> Stall | None:
@@ -108,16 +125,17 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
     A stall of the host explains the trip when the trip came while it lasted or
     at most ``aftermath`` [s] after it ended. ``None`` when no stall does.
     """
-    found = [s for s in stalls if s.of_the_host and s.late >= min_late
-             and s.start <= trip_time <= s.end + aftermath]
+    stalls = list(stalls)
+    found = [s for s in stalls if s.late >= min_late and s.start <= trip_time <= s.end
+             + aftermath and of_the_host(s, stalls)]
     return max(found, key=lambda s: s.late, default=None)
 
 
 def summarise(stalls: Sequence[Stall]) -> str:
-    """One line, e.g. ``host: 3, worst 132 ms (CPU 0); queued: none``."""
+    """One line, e.g. ``host: 3, worst 132 ms (CPU 0); queued: none`` (:func:`of_the_host`)."""
     parts = []
     for label, kind in (('host', True), ('queued', False)):
-        some = [s for s in stalls if s.of_the_host is kind]
+        some = [s for s in stalls if of_the_host(s, stalls) is kind]
         if not some:
             parts.append(f'{label}: none')
             continue

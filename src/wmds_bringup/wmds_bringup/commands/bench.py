@@ -41,6 +41,8 @@ import threading
 import time
 from typing import Any
 
+from wmds_common.stall_monitor import of_the_host
+
 from ..can_sniffer import BIN, BusRecord, missed_cycles
 
 BUS_BITRATE = 500_000
@@ -273,8 +275,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
         figures['latency_p99_over_floor'] = p99 / figures['floor_p99_ms']
     wall0, wall1 = marks['wall0'], marks['wall1']
     seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
-    stalls = [s for s in seen if s.of_the_host]
-    queued = [s for s in seen if not s.of_the_host]
+    stalls = [s for s in seen if of_the_host(s, seen)]
+    queued = [s for s in seen if not of_the_host(s, seen)]
     figures['platform_stalls'] = len(stalls)
     figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
     figures['queued_stalls'] = len(queued)

@@ -28,6 +28,7 @@ import os
 from pathlib import Path
 import shutil
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -54,6 +55,11 @@ PLATFORM_STALL_AT_TRIP = 'platform stall at the trip'
 
 #: Nodes whose heartbeat is awaited before the next ones start (see GraphRunner.start).
 START_BEFORE_THE_REST = ('plant',)
+
+#: How long a node may take to go after SIGKILL before the runner gives up on it [s].
+KILL_WAIT = 30.0
+#: GraphProcess.stop's code for a process that outlived SIGKILL by KILL_WAIT.
+STILL_RUNNING = -1000
 
 #: How long the watchdog must have been ready to arm, without a break, before the
 #: runner arms it [s] (see GraphRunner.wait_until_up).
@@ -152,7 +158,12 @@ class GraphProcess(NodeProcess):
                 pass
 
     def stop(self, timeout: float = 10.0, sig: int = _SIGINT) -> int:
-        """SIGINT to the group, SIGKILL after ``timeout``; return the exit code."""
+        """SIGINT to the group, SIGKILL after ``timeout``; return the exit code.
+
+        Never raises: a process that outlives SIGKILL by ``KILL_WAIT`` (stuck in the
+        kernel, e.g. on I/O) is returned as :data:`STILL_RUNNING`, so that the runner
+        still stops every other node and says which one is left.
+        """
         if self.proc is None:
             return 0
         if self.proc.poll() is None:
@@ -160,9 +171,12 @@ class GraphProcess(NodeProcess):
             self.signal(sig)
             try:
                 self.proc.wait(timeout)
-            except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+            except subprocess.TimeoutExpired:
                 self.signal(signal.SIGKILL)
-                self.proc.wait(5.0)
+                try:
+                    self.proc.wait(KILL_WAIT)
+                except subprocess.TimeoutExpired:
+                    return STILL_RUNNING
         if self._reader is not None:
             self._reader.join(2.0)
         self.stop_code = self.proc.returncode
@@ -671,6 +685,11 @@ class GraphRunner:
             timeout = 2.0 if hurry else (30.0 if name == 'recorder' else 10.0)
             code = proc.stop(timeout=timeout)
             self.result.exit_codes[name] = code
+            if code == STILL_RUNNING:
+                self.say(f'node {name} (pid {proc.pid}) still runs {KILL_WAIT:g} s after '
+                         'SIGKILL (stuck in the kernel?): stopping the others; kill it by hand')
+                self.result.fail(ExitCode.NODE_CRASHED, f'node {name} did not stop')
+                continue
             if was_alive and code not in (0, -signal.SIGINT):
                 self.say(f'node {name} exited with code {code} when stopped')
                 if name not in self.result.crashed:

@@ -128,3 +128,15 @@ def test_a_wait_beside_a_host_stall_on_the_other_cpu_is_the_hosts() -> None:
     assert stall_explaining(stalls, 60.0) is None
     assert stall_explaining([beside, host], 50.19) is host
     assert stall_explaining([beside, Stall(50.18, 0.01, 1)], 50.18) is beside
+
+
+def test_a_burst_of_short_host_stalls_on_one_cpu_explains_a_trip() -> None:
+    """Three of 8-11 ms on one CPU in the 30 ms before the trip: 29 ms lost in all."""
+    burst = [Stall(99.97, 0.008, 0), Stall(99.99, 0.010, 0), Stall(100.0, 0.011, 0)]
+    explained = stall_explaining(burst, 100.0)
+    assert explained is not None and explained.cpu == 0
+    assert explained.late == pytest.approx(0.029) and explained.end == 100.0
+    spread = [Stall(99.97, 0.008, 0), Stall(99.99, 0.010, 1)]  # 18 ms, two CPUs
+    assert stall_explaining(spread, 100.0) is None
+    old = [Stall(99.5, 0.015, 0), Stall(99.6, 0.015, 0)]  # more than 100 ms before
+    assert stall_explaining(old, 100.0) is None

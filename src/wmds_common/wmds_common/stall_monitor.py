@@ -79,6 +79,11 @@ TIMING_TRIP_CAUSES = frozenset({
 #: somewhere inside it), and the stalls come in bursts.
 EXPLAINS_TRIP = 0.02
 
+#: A burst: host stalls on one CPU whose lateness adds up to EXPLAINS_TRIP within this
+#: window before a trip explain it too [s] (seen: six of 7-11 ms on both CPUs in the
+#: 30 ms before a 55 ms heartbeat gap).
+BURST_WINDOW = 0.1
+
 #: A trip this long after a stall ended still counts as its consequence [s]: the
 #: watchdog's check comes at once, an inverter's timeout and the bridge's report
 #: of it within a few status periods (20 ms each).
@@ -123,11 +128,21 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
     """The longest stall of at least ``min_late`` [s] that a trip at ``trip_time`` followed.
 
     A stall of the host explains the trip when the trip came while it lasted or
-    at most ``aftermath`` [s] after it ended. ``None`` when no stall does.
+    at most ``aftermath`` [s] after it ended; so does a burst, host stalls of one
+    CPU ending within :data:`BURST_WINDOW` before the trip whose lateness adds up
+    to ``min_late`` (returned as one stall: the last one's end, the sum, that CPU).
+    ``None`` when neither does.
     """
     stalls = list(stalls)
-    found = [s for s in stalls if s.late >= min_late and s.start <= trip_time <= s.end
-             + aftermath and of_the_host(s, stalls)]
+    host = [s for s in stalls if of_the_host(s, stalls)]
+    found = [s for s in host if s.late >= min_late and s.start <= trip_time <= s.end
+             + aftermath]
+    for cpu in {s.cpu for s in host}:
+        burst = [s for s in host
+                 if s.cpu == cpu and trip_time - BURST_WINDOW <= s.end <= trip_time + 0.05]
+        total = sum(s.late for s in burst)
+        if len(burst) > 1 and total >= min_late:
+            found.append(Stall(max(s.end for s in burst), total, cpu))
     return max(found, key=lambda s: s.late, default=None)
 
 

@@ -46,7 +46,7 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str,
                                                                     tmp_path: Path) -> None:
     profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
-    def attempt() -> tuple[int, str]:
+    def attempt(_number: int) -> tuple[int, str]:
         session = start_wmds(['run', '--profile', str(profile),
                               '--maneuver', 't_junction', '--scaling', '0.5',
                               '--duration', '60',
@@ -72,11 +72,10 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str,
 @pytest.mark.graph
 @pytest.mark.slow
 def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
-    attempts = iter(range(1, 100))
     profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
-    def attempt() -> tuple[int, Path, list[str]]:
-        bag = tmp_path / f'session_{next(attempts)}.mcap'
+    def attempt(number: int) -> tuple[int, Path, list[str]]:
+        bag = tmp_path / f'session_{number}.mcap'
         session = start_wmds(['run', '--profile', str(profile),
                               '--maneuver', 't_junction', '--scaling', '0.5',
                               '--record', str(bag), '--duration', '60',

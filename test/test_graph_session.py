@@ -52,11 +52,10 @@ def _session(tmp: Path, *args: str) -> dict[str, Any]:
     See wmds_bringup.graph_testing: these tests are functional, the profile's 50 ms
     are proven by the watchdog's tests and measured by ``wmds bench``.
     """
-    attempts = iter(range(1, 100))
     profile = tolerant_profile(tmp)
 
-    def attempt() -> dict[str, Any]:
-        bag = tmp / f'session_{next(attempts)}.mcap'
+    def attempt(number: int) -> dict[str, Any]:
+        bag = tmp / f'session_{number}.mcap'
         code, output = run_wmds(['run', '--profile', str(profile), '--record', str(bag),
                                  '--can-channel', unique_can_channel(), *args],
                                 graph_env(unique_domain_id()), timeout=900.0)

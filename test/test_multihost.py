@@ -93,11 +93,10 @@ def test_a_session_completes_across_the_two_hosts(hosts: netns.HostPair, ros_dom
                                                   tmp_path: Path) -> None:
     env = _env(ros_domain)
     prefix = ' '.join(hosts.exec_prefix(1))
-    attempts = iter(range(1, 100))
     profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
-    def attempt() -> tuple[subprocess.CompletedProcess[str], Path]:
-        bag = tmp_path / f'session_{next(attempts)}.mcap'
+    def attempt(number: int) -> tuple[subprocess.CompletedProcess[str], Path]:
+        bag = tmp_path / f'session_{number}.mcap'
         cmd = (hosts.exec_prefix(0)
                + [sys.executable, '-m', 'wmds_bringup.cli', 'run', '--profile', str(profile),
                   '--maneuver', 't_junction', '--scaling', '0.5',

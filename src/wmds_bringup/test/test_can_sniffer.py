@@ -34,7 +34,9 @@ def test_only_the_torque_setpoints_of_one_inverter_are_timed() -> None:
     record.add(1.01, TORQUE_ID, bytes([0x31, 0, 0]), 3, TORQUE_ID)  # another register
     record.add(1.02, 0x202, bytes([0x90, 0, 0]), 3, TORQUE_ID)      # another inverter
     assert record.torque_times == [1.00]
-    assert record.totals(0.9, 1.2) == (3, 3 * (FRAME_OVERHEAD_BITS + 24))
+    frames, bits, span = record.totals(0.9, 1.2)
+    assert (frames, bits) == (3, 3 * (FRAME_OVERHEAD_BITS + 24))
+    assert span == pytest.approx(0.2)  # the whole 0.1 s bins from 0.9 to 1.1
     assert BusRecord.from_json(json.loads(json.dumps(record.to_json()))) == record
 
 
@@ -65,7 +67,7 @@ def test_the_sniffer_process_times_the_frames_another_process_sends(tmp_path: Pa
         sniffer.wait(20)
     record = BusRecord.from_json(json.loads(out.read_text()))
     assert len(record.torque_times) == 40
-    frames, bits = record.totals(sent[0] - 1.0, sent[-1] + 1.0)
+    frames, bits, _ = record.totals(sent[0] - 1.0, sent[-1] + 1.0)
     assert frames == 80 and bits == 40 * (FRAME_OVERHEAD_BITS + 24) + 40 * (
         FRAME_OVERHEAD_BITS + 32)
     missed, longest, gaps = missed_cycles(record.torque_times, 0.005, sent[0] - 1.0,

@@ -50,15 +50,15 @@ class BusRecord:
         if can_id == torque_id and dlc >= 1 and data[0] == TORQUE_REGID:
             self.torque_times.append(t)
 
-    def totals(self, t0: float, t1: float) -> tuple[int, int]:
-        """Frames and bits received in the bins inside [t0, t1] [s]."""
+    def totals(self, t0: float, t1: float) -> tuple[int, int, float]:
+        """Frames, bits and the time they span [s]: the whole bins inside [t0, t1] [s]."""
         lo, hi = math.ceil(t0 / BIN), math.floor(t1 / BIN) - 1
         frames = bits = 0
         for b, (n, nbits) in self.bins.items():
             if lo <= b <= hi:
                 frames += n
                 bits += nbits
-        return frames, bits
+        return frames, bits, max(hi - lo + 1, 0) * BIN
 
     def to_json(self) -> dict[str, object]:
         """A JSON-able dict (see :meth:`from_json`)."""

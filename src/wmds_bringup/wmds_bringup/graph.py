@@ -502,7 +502,8 @@ class GraphRunner:
         self.say(f'{PLATFORM_STALL_AT_TRIP}: this machine held every process on CPU '
                  f'{stall.cpu} up for {stall.late * 1e3:.0f} ms (a SCHED_FIFO {monitor.priority} '
                  f'probe that does nothing else woke that late); the trip came {when}. A '
-                 'pause of the host or the hardware, not of the graph (README, Real time)')
+                 'pause of the host or the hardware, not of the graph (README.md, "When the '
+                 'machine stalls")')
 
     def _wait(self, condition: Callable[[], bool], timeout: float, what: str,
               progress: Callable[[], str] | None = None) -> None:
@@ -537,16 +538,17 @@ class GraphRunner:
             # /wmds/odom yet, because its reader matched the plant after its first
             # input) can reach the watchdog just after its first heartbeat did, and
             # would trip a watchdog armed in between.
-            since: list[float] = []
+            ready_since: float | None = None
 
             def settled() -> bool:
+                nonlocal ready_since
                 view = monitor.state()
                 if view is None or not view.ready:
-                    since.clear()
+                    ready_since = None
                     return False
-                if not since:
-                    since.append(time.monotonic())
-                return time.monotonic() - since[0] >= READY_SETTLE
+                if ready_since is None:
+                    ready_since = time.monotonic()
+                return time.monotonic() - ready_since >= READY_SETTLE
 
             self._wait(settled, 60.0, 'the watchdog to be ready to arm',
                        lambda: f'watchdog: {monitor.state().message if monitor.state() else "-"}')

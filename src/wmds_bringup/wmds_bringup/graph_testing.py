@@ -219,18 +219,19 @@ def series(messages: Sequence[tuple[float, Any]], *fields: str
     return t, values
 
 
-def rerun_after_platform_stalls(session: Callable[[], T], output: Callable[[T], str],
+def rerun_after_platform_stalls(session: Callable[[int], T], output: Callable[[T], str],
                                 attempts: int = SESSION_ATTEMPTS) -> T:
-    """Run ``session()``; again (up to ``attempts`` in all) while a platform stall tripped it.
+    """Run ``session(1)``, then ``session(2)``, … while a host stall tripped the last one.
 
-    ``output(result)`` gives what ``wmds run`` printed. Each repeated attempt is
-    said on stderr, with the runner's line naming the stall.
+    At most ``attempts`` sessions. ``output(result)`` gives what ``wmds run``
+    printed. Each repeated attempt is said on stderr, with the runner's line naming
+    the stall.
     """
     from .graph import PLATFORM_STALL_AT_TRIP
     if attempts < 1:
         raise ValueError(f'attempts = {attempts}: at least one')
     for attempt in range(1, attempts + 1):
-        result = session()
+        result = session(attempt)
         text = output(result)
         if PLATFORM_STALL_AT_TRIP not in text or attempt == attempts:
             return result

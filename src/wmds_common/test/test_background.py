@@ -1,4 +1,4 @@
-"""BackgroundNode: a spinning tool node survives entities destroyed from another thread."""
+"""BackgroundNode: a spinning tool node survives an entity destroyed under its executor."""
 
 from __future__ import annotations
 
@@ -9,17 +9,28 @@ from wmds_common.background import BackgroundNode
 from wmds_common.testing import unique_domain_id
 
 
-def test_destroying_subscriptions_while_it_spins_does_not_stop_it() -> None:
-    """The runner drops its heartbeat subscription while the spin thread builds a wait set."""
+def test_an_entity_destroyed_while_still_listed_does_not_stop_the_spin_thread() -> None:
+    """The state of the race the runner met once, made to last.
+
+    ``Node.destroy_subscription`` from another thread can destroy a subscription's
+    QoS event handlers while the spin thread still holds them in the wait set it
+    is building; rclpy then raises InvalidHandle in the spin thread. Here the
+    handlers are destroyed first and taken off the node 0.3 s later, so the spin
+    thread meets them on every turn meanwhile (rclpy's stock spin dies at once).
+    """
     node = BackgroundNode('test_background', unique_domain_id())
     try:
         got: list[Header] = []
         node.node.create_subscription(Header, '/test_background/keep', got.append, 10)
         pub = node.node.create_publisher(Header, '/test_background/keep', 10)
-        for _ in range(2000):
-            sub = node.node.create_subscription(Header, '/test_background/churn',
-                                                lambda _msg: None, 10)
-            node.node.destroy_subscription(sub)
+        doomed = node.node.create_subscription(Header, '/test_background/doomed',
+                                               lambda _msg: None, 10)
+        time.sleep(0.2)
+        assert doomed.event_handlers
+        for handler in doomed.event_handlers:
+            handler.destroy()   # destroyed, still among the node's waitables
+        time.sleep(0.3)
+        node.node.destroy_subscription(doomed)  # now off the node too
         assert node._thread.is_alive(), 'the spin thread died'
         deadline = time.monotonic() + 10.0
         while not got and time.monotonic() < deadline:

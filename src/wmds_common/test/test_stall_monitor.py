@@ -36,7 +36,7 @@ def test_a_stopped_probe_reports_a_stall_of_the_time_it_was_held() -> None:
             assert stopped_at - 0.01 <= s.start <= resumed_at, (s, stopped_at, resumed_at)
             assert s.end >= resumed_at - 0.01
             # a stopped process is not runnable: as with a descheduled CPU, it never waited
-            assert s.of_the_host, s
+            assert s.woke_late, s
 
 
 SPINNER = r"""
@@ -62,7 +62,7 @@ def test_a_probe_kept_waiting_by_a_higher_priority_task_reports_a_queued_stall()
         time.sleep(0.3)
     held = [s for s in monitor.stalls() if s.cpu == cpu and s.late >= 0.2]
     assert held, monitor.stalls()
-    assert all(not s.of_the_host and s.queued >= 0.5 * s.late for s in held), held
+    assert all(not s.woke_late and s.queued >= 0.5 * s.late for s in held), held
     assert stall_explaining(held, held[0].end) is None  # the machine's load, not the host
 
 

@@ -48,7 +48,9 @@ class BackgroundNode:
                 # wait set (the runner drops its heartbeat subscription once the graph
                 # is up; a client goes after its call). Seen once: the thread died and
                 # the runner waited 60 s on a stale /safety/state. The next turn builds
-                # the wait set without it.
+                # the wait set without it (the short sleep keeps an entity that stays
+                # invalid from spinning this thread hot).
+                time.sleep(0.01)
                 continue
             except Exception:  # noqa: BLE001 - the context went down under us
                 if not self.context.ok():

@@ -62,7 +62,7 @@ import time
 
 from .realtime import apply_sched_priority
 
-__all__ = ['Stall', 'StallMonitor', 'of_the_host', 'stall_explaining', 'summarise',
+__all__ = ['Stall', 'StallMonitor', 'of_the_host', 'split', 'stall_explaining', 'summarise',
            'EXPLAINS_TRIP',
            'TIMING_TRIP_CAUSES']
 
@@ -100,8 +100,8 @@ class Stall:
     queued: float = 0.0  # of that, time spent runnable, waiting for the CPU [s]
 
     @property
-    def of_the_host(self) -> bool:
-        """The wake-up came late (not the CPU once woken): see the module's docstring."""
+    def woke_late(self) -> bool:
+        """The wake-up itself came late (the probe did not wait once woken): the host's."""
         return self.queued < 0.5 * self.late
 
     @property
@@ -116,10 +116,16 @@ def of_the_host(stall: Stall, stalls: Iterable[Stall]) -> bool:
     A queued stall counts when it overlaps, in time, a host stall on another CPU
     (see the module's docstring).
     """
-    if stall.of_the_host:
+    if stall.woke_late:
         return True
-    return any(o.of_the_host and o.cpu != stall.cpu and o.start <= stall.end
+    return any(o.woke_late and o.cpu != stall.cpu and o.start <= stall.end
                and stall.start <= o.end for o in stalls)
+
+
+def split(stalls: Sequence[Stall]) -> tuple[list[Stall], list[Stall]]:
+    """The host's stalls and the queued ones (:func:`of_the_host`), each in order."""
+    host = [s for s in stalls if of_the_host(s, stalls)]
+    return host, [s for s in stalls if not of_the_host(s, stalls)]
 
 
 def stall_explaining(stalls: Iterable[Stall], trip_time: float,
@@ -133,8 +139,7 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
     to ``min_late`` (returned as one stall: the last one's end, the sum, that CPU).
     ``None`` when neither does.
     """
-    stalls = list(stalls)
-    host = [s for s in stalls if of_the_host(s, stalls)]
+    host, _ = split(list(stalls))
     found = [s for s in host if s.late >= min_late and s.start <= trip_time <= s.end
              + aftermath]
     for cpu in {s.cpu for s in host}:
@@ -149,8 +154,7 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
 def summarise(stalls: Sequence[Stall]) -> str:
     """One line, e.g. ``host: 3, worst 132 ms (CPU 0); queued: none`` (:func:`of_the_host`)."""
     parts = []
-    for label, kind in (('host', True), ('queued', False)):
-        some = [s for s in stalls if of_the_host(s, stalls) is kind]
+    for label, some in zip(('host', 'queued'), split(stalls)):
         if not some:
             parts.append(f'{label}: none')
             continue
@@ -189,8 +193,8 @@ class StallMonitor:
         self._lock = threading.Lock()
         #: per CPU: '' when the probe runs real-time, else why not
         self.refusals: dict[int, str] = {}
-        self._started = threading.Event()
-        self._pending = 0
+        self._all_said = threading.Event()
+        self._cpus: list[int] = []
 
     @property
     def realtime(self) -> bool:
@@ -210,9 +214,8 @@ class StallMonitor:
 
     def start(self, timeout: float = 5.0) -> StallMonitor:
         """Start one probe per CPU; wait until each said how it is scheduled."""
-        cpus = sorted(os.sched_getaffinity(0))
-        self._pending = len(cpus)
-        for cpu in cpus:
+        self._cpus = sorted(os.sched_getaffinity(0))
+        for cpu in self._cpus:
             proc = subprocess.Popen(
                 [sys.executable, '-m', 'wmds_common.stall_monitor', '--cpu', str(cpu),
                  '--threshold-ms', f'{self.threshold * 1e3:g}',
@@ -224,8 +227,15 @@ class StallMonitor:
                                       name=f'stall-monitor-{cpu}')
             reader.start()
             self._readers.append(reader)
-        self._started.wait(timeout)
+        self._all_said.wait(timeout)
         return self
+
+    def _said(self, cpu: int, why: str) -> None:
+        """The probe on ``cpu`` runs real-time (``why`` empty) or not, and why."""
+        with self._lock:
+            self.refusals[cpu] = why
+            if len(self.refusals) == len(self._cpus):
+                self._all_said.set()
 
     def _read(self, cpu: int, proc: subprocess.Popen[str]) -> None:
         assert proc.stdout is not None
@@ -233,11 +243,7 @@ class StallMonitor:
         for line in proc.stdout:
             line = line.strip()
             if first:
-                with self._lock:
-                    self.refusals[cpu] = '' if line == 'realtime' else line
-                    self._pending -= 1
-                    if self._pending <= 0:
-                        self._started.set()
+                self._said(cpu, '' if line == 'realtime' else line)
                 first = False
                 continue
             try:
@@ -247,11 +253,7 @@ class StallMonitor:
             with self._lock:
                 self._stalls.append(Stall(end, late_ms * 1e-3, cpu, queued_ms * 1e-3))
         if first:  # the probe died before saying anything
-            with self._lock:
-                self.refusals[cpu] = f'probe exited with {proc.wait()}'
-                self._pending -= 1
-                if self._pending <= 0:
-                    self._started.set()
+            self._said(cpu, f'probe exited with {proc.wait()}')
 
     def stop(self) -> list[Stall]:
         """Stop the probes; return every stall they saw."""

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 from collections.abc import Mapping
 import json
-import math
 import os
 from pathlib import Path
 import platform
@@ -41,9 +40,9 @@ import threading
 import time
 from typing import Any
 
-from wmds_common.stall_monitor import of_the_host
+from wmds_common.stall_monitor import split
 
-from ..can_sniffer import BIN, BusRecord, missed_cycles
+from ..can_sniffer import BusRecord, missed_cycles
 
 BUS_BITRATE = 500_000
 
@@ -275,8 +274,7 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
         figures['latency_p99_over_floor'] = p99 / figures['floor_p99_ms']
     wall0, wall1 = marks['wall0'], marks['wall1']
     seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
-    stalls = [s for s in seen if of_the_host(s, seen)]
-    queued = [s for s in seen if not of_the_host(s, seen)]
+    stalls, queued = split(seen)
     figures['platform_stalls'] = len(stalls)
     figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
     figures['queued_stalls'] = len(queued)
@@ -284,13 +282,13 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     if sniff_out.is_file():
         bus = BusRecord.from_json(json.loads(sniff_out.read_text()))
         missed, longest, gaps = missed_cycles(bus.torque_times, 1.0 / rate, wall0, wall1)
-        frames, bits = bus.totals(wall0, wall1)
-        span = math.floor(wall1 / BIN) * BIN - math.ceil(wall0 / BIN) * BIN  # whole bins
+        frames, bits, span = bus.totals(wall0, wall1)
         figures['missed_cycles'] = missed
         figures['missed_cycles_in_platform_stalls'] = missed_in_stalls(gaps, stalls)
         figures['torque_frame_longest_gap_ms'] = longest * 1e3
-        figures['can_frames_per_s'] = frames / span
-        figures['can_bus_load_pct'] = 100.0 * bits / span / BUS_BITRATE
+        if span > 0:
+            figures['can_frames_per_s'] = frames / span
+            figures['can_bus_load_pct'] = 100.0 * bits / span / BUS_BITRATE
     if result.trip_explained_by is not None:
         figures['trip_after_platform_stall_ms'] = result.trip_explained_by.late * 1e3
     if options.record is not None and Path(options.record).is_file():

@@ -7,6 +7,10 @@
     # --- scheduling (wmds_common.realtime): SCHED_FIFO priority of each node's process,
     # 0 = normal; the control chain and the recorder 30, the bus nodes 35, the watchdog 40 ---
     sched_priority: 30
+    # --- heartbeats (wmds_common.node): smallest interval between two /wmds/heartbeat
+    # messages of a node; the watchdog's heartbeat_timeout must exceed it by two of its
+    # loops. 20 ms: a beat costs each receiver ~0.2 ms of CPU on the CI VM (README) ---
+    heartbeat_period: 0.02        # [s]
     # --- base (method.md §5) ---
     mass: 1786.0                 # m [kg]
     cg_height: 0.58            # h_CG [m]

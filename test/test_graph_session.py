@@ -10,15 +10,18 @@ left the inverters locked and the relay open before the plant stopped.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 import json
 from pathlib import Path
+import re
 from typing import Any
 
 import numpy as np
 import pytest
+from wmds_bringup.graph import LONG_HOST_STALLS
 from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds, series,
                                         tolerant_profile)
+from wmds_common.stall_monitor import AFTERMATH
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -99,13 +102,32 @@ def _step_count(t: np.ndarray, a: np.ndarray, height: float) -> float:
     return total
 
 
-def _tracking(topics: dict[str, Any], t_start: float, t_end: float
+def _host_stalls(output: str) -> list[tuple[float, float]]:
+    """Spans [s] the runner named as host stalls of 20 ms or more, each with its aftermath."""
+    spans = []
+    for line in output.splitlines():
+        if LONG_HOST_STALLS in line:
+            for start, ms in re.findall(r'(\d+\.\d+) \((\d+) ms\)', line):
+                spans.append((float(start), float(start) + float(ms) * 1e-3 + AFTERMATH))
+    return spans
+
+
+def _tracking(topics: dict[str, Any], t_start: float, t_end: float,
+              stalls: Sequence[tuple[float, float]] = ()
               ) -> dict[str, tuple[float, float, float]]:
-    """Per axis: (mean |e|, the bound on it, q90 |e|) of reference − measured [m/s²]."""
+    """Per axis: (mean |e|, the bound on it, q90 |e|) of reference − measured [m/s²].
+
+    The spans of ``stalls`` are left out: while the host holds the CPUs the plant
+    runs on (it catches up in its 1 ms steps) and the controller does not.
+    """
     t_ref, ref = series(topics['/mca/accel_ref'], 'accel.linear.x', 'accel.linear.y')
     t_meas, meas = series(topics['/wmds/imu'], 'linear_acceleration.x',
                           'linear_acceleration.y')
     keep = (t_ref >= t_start) & (t_ref <= t_end)
+    span = keep.sum()
+    for a, b in stalls:
+        keep &= (t_ref < a) | (t_ref > b)
+    assert keep.sum() > 0.5 * span, f'host stalls {stalls} cover most of the manoeuvre'
     t_ref, ref = t_ref[keep], ref[keep]
     out = {}
     for k, axis in enumerate('xy'):
@@ -178,10 +200,11 @@ def test_t_junction_measured_accelerations_follow_the_reference(
         t_junction: dict[str, Any]) -> None:
     topics = t_junction['topics']
     start, end = _manoeuvre_span(topics)
-    for axis, (mean, bound, q90) in _tracking(topics, start, end).items():
+    stalls = _host_stalls(t_junction['output'])
+    for axis, (mean, bound, q90) in _tracking(topics, start, end, stalls).items():
         assert mean <= bound, (f'a_{axis}: mean |a_ref - a| = {mean:.3f} m/s² over the '
                                f'manoeuvre, bound from the PI time constant {bound:.3f} m/s² '
-                               f'(q90 {q90:.3f} m/s²)')
+                               f'(q90 {q90:.3f} m/s²; host stalls left out: {stalls})')
 
 
 def test_t_junction_shutdown_locks_inverters_and_opens_the_relay_before_the_plant_stops(
@@ -225,6 +248,8 @@ def test_eight_track_through_the_whole_graph(eight_track: dict[str, Any]) -> Non
     extent = np.ptp(xy, axis=0)
     assert max(extent) == pytest.approx(4 * 25.0, rel=0.25), f'extent {extent} m'
     start, end = _manoeuvre_span(topics)
-    for axis, (mean, bound, q90) in _tracking(topics, start, end).items():
+    stalls = _host_stalls(eight_track['output'])
+    for axis, (mean, bound, q90) in _tracking(topics, start, end, stalls).items():
         assert mean <= bound, (f'a_{axis}: mean |a_ref - a| = {mean:.3f} m/s², bound '
-                               f'{bound:.3f} m/s² (q90 {q90:.3f} m/s²)')
+                               f'{bound:.3f} m/s² (q90 {q90:.3f} m/s²; host stalls left '
+                               f'out: {stalls})')

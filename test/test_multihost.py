@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 import json
+import math
 import os
 from pathlib import Path
 import signal
@@ -55,12 +56,29 @@ def _env(domain: int) -> dict[str, str]:
     return env
 
 
-def _floor(role: list[str], host: netns.HostPair, index: int, env: dict[str, str]
-           ) -> subprocess.Popen[str]:
-    return subprocess.Popen(host.exec_prefix(index)
-                            + [sys.executable, '-m', 'wmds_bringup.bench_floor'] + role,
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
-                            text=True)
+def _floor(role: list[str], host: netns.HostPair, index: int, env: dict[str, str],
+           log: Path) -> subprocess.Popen[str]:
+    with log.open('w') as out:
+        return subprocess.Popen(host.exec_prefix(index)
+                                + [sys.executable, '-m', 'wmds_bringup.bench_floor'] + role,
+                                env=env, stdout=out, stderr=subprocess.STDOUT, text=True)
+
+
+def _stop_all(procs: list[subprocess.Popen[str]], logs: list[Path]) -> list[str]:
+    """SIGINT each, last first; the stacks and output of any still running 20 s later."""
+    for p in procs[::-1]:
+        p.send_signal(signal.SIGINT)
+    hung = []
+    for p, log in zip(procs, logs):
+        try:
+            p.wait(20)
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGUSR1)  # bench_floor: every thread's stack on stderr
+            time.sleep(1.0)
+            p.kill()
+            p.wait(10)
+            hung.append(f'{" ".join(p.args[-3:])}:\n{log.read_text()[-4000:]}')
+    return hung
 
 
 def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, ros_domain: int,
@@ -68,24 +86,27 @@ def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, r
     """A three-hop relay chain split over the hosts: it flows, and stops with the link."""
     env = _env(ros_domain)
     out = tmp_path / 'floor.json'
-    procs = [_floor(['sink', '--out', str(out)], hosts, 1, env),
-             _floor(['relay', '--stage', '2'], hosts, 1, env),
-             _floor(['relay', '--stage', '1'], hosts, 0, env),
-             _floor(['source', '--rate', '100'], hosts, 0, env)]
+    roles = [(['sink', '--out', str(out)], 1), (['relay', '--stage', '2'], 1),
+             (['relay', '--stage', '1'], 0), (['source', '--rate', '100'], 0)]
+    logs = [tmp_path / f'floor_{i}.log' for i in range(len(roles))]
+    procs = [_floor(role, hosts, host, env, log) for (role, host), log in zip(roles, logs)]
+    down_at = up_at = math.inf
     try:
         time.sleep(8.0)
         hosts.set_link(False)
         down_at = time.time()
         time.sleep(4.0)
     finally:
-        for p in procs[::-1]:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            p.wait(20)
+        up_at = time.time()
+        # the stop is not the subject: with the link back (once, in a full suite run, a
+        # relay did not end within 20 s of SIGINT with the link down)
+        hosts.set_link(True)
+        hung = _stop_all(procs, logs)
+    assert not hung, 'floor processes did not stop on SIGINT:\n' + '\n'.join(hung)
     data = json.loads(out.read_text())
     arrivals = data['arrivals_s']
     assert len(arrivals) > 100, 'nothing crossed the veth link'
-    late = [t - down_at for t in arrivals if t > down_at + 0.5]
+    late = [t - down_at for t in arrivals if down_at + 0.5 < t < up_at]
     assert not late, f'{len(late)} samples arrived after the link went down (UDP not forced?)'
 
 

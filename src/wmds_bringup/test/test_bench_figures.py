@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from wmds_bringup.commands.bench import combine_sessions, missed_in_stalls
+from wmds_bringup.commands.bench import (combine_sessions, latest_before, measuring_end,
+                                         missed_in_stalls, TRIP_MARGIN)
 from wmds_common.stall_monitor import Stall
 
 
@@ -42,3 +43,24 @@ def test_a_missed_cycle_counts_as_the_hosts_only_when_its_gap_meets_a_stall() ->
     stall = Stall(end=10.05, late=0.04, cpu=0)  # 10.01 .. 10.05, inside the first gap
     assert missed_in_stalls(gaps, [stall]) == 11
     assert missed_in_stalls(gaps, []) == 0
+
+
+def test_a_tripped_session_is_measured_up_to_its_trip_and_no_further() -> None:
+    assert measuring_end(100.0, None) == 100.0
+    assert measuring_end(100.0, 90.0) == pytest.approx(90.0 - TRIP_MARGIN)
+    assert measuring_end(100.0, 120.0) == 100.0  # tripped while stopping: the window stands
+
+
+def test_the_bridges_figures_are_the_last_ones_before_the_trip() -> None:
+    history = [(1.0, {'p99': '4'}), (2.0, {'p99': '5'}), (3.0, {'p99': '290'})]
+    assert latest_before(history, None) == {'p99': '290'}
+    assert latest_before(history, 2.5) == {'p99': '5'}
+    assert latest_before(history, 0.5) == {}
+
+
+def test_gaps_outside_the_stalls_are_kept_with_their_session() -> None:
+    first = {**_session(10.0, 1, 2.0, 4.0, 10.0), 'gaps_outside_platform_stalls': [[1.0, 8.0]]}
+    second = {**_session(10.0, 2, 2.0, 4.0, 10.0),
+              'gaps_outside_platform_stalls': [[2.0, 9.0], [3.0, 11.0]]}
+    assert combine_sessions([first, second])['gaps_outside_platform_stalls'] == [
+        [0, 1.0, 8.0], [1, 2.0, 9.0], [1, 3.0, 11.0]]

@@ -75,3 +75,35 @@ def test_the_sniffer_process_times_the_frames_another_process_sends(tmp_path: Pa
     # the 100 ms pause is one gap of at least 19 missed cycles (the sleeps add jitter)
     assert longest >= 0.1
     assert any(n >= 19 for _, _, n in gaps), gaps
+
+
+def _catches(pid: int, signum: int) -> bool:
+    """Whether process ``pid`` has a handler for ``signum`` (SigCgt of /proc/PID/status)."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('SigCgt:'):
+            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    return False
+
+
+def test_the_sniffer_writes_its_record_even_when_started_with_sigint_ignored(
+        tmp_path: Path) -> None:
+    # A shell without job control starts background processes so; the bench stops the
+    # sniffer with SIGINT, and its whole record was lost. The signal goes as soon as the
+    # handler is in place, which may be before the bus is open: a stop then must still
+    # write the (empty) record and exit 0 (a KeyboardInterrupt there failed a CI run).
+    out = tmp_path / 'sniff.json'
+    sniffer = subprocess.Popen(
+        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'udp_multicast',
+         '--channel', unique_can_channel(), '--torque-id', hex(TORQUE_ID), '--out', str(out)],
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        deadline = time.monotonic() + 30.0
+        while not _catches(sniffer.pid, signal.SIGINT) and time.monotonic() < deadline:
+            assert sniffer.poll() is None, 'the sniffer ended on its own'
+            time.sleep(0.05)
+        sniffer.send_signal(signal.SIGINT)
+        assert sniffer.wait(20) == 0
+    finally:
+        if sniffer.poll() is None:
+            sniffer.kill()
+    assert BusRecord.from_json(json.loads(out.read_text())).torque_times == []

@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import math
 import sys
+from types import SimpleNamespace
+from typing import Any
 
 from mcap_ros2.writer import Writer
 import numpy as np
@@ -285,3 +287,31 @@ def test_uniform_grid_spans_the_samples_at_their_median_interval():
     assert grid[0] == 0.0 and grid[-1] == pytest.approx(0.04)
     grid, dt = uniform_grid(np.array([1.0]))
     assert dt == 0.0 and grid.size == 1
+
+
+def _tripped(cause: str, log_ns: int, names: Any) -> SimpleNamespace:
+    values = [SimpleNamespace(key='state', value='TRIPPED'),
+              SimpleNamespace(key='trip_cause', value=cause)]
+    return SimpleNamespace(topic=names.safety_state, log_time_ns=log_ns,
+                           decoded=SimpleNamespace(status=[SimpleNamespace(values=values)]))
+
+
+@pytest.mark.parametrize('done_at, cause, expected', [
+    (1_000_000_000, 'manual_trip', ''),              # wmds run's ordered end: not a trip
+    (3_000_000_000, 'manual_trip', 'manual_trip'),   # tripped by hand during the manoeuvre
+    (None, 'manual_trip', 'manual_trip'),            # stopped before the manoeuvre was done
+    (1_000_000_000, 'geofence', 'geofence'),         # any other cause after the end counts
+])
+def test_a_manual_trip_after_the_manoeuvre_is_the_sessions_end_not_a_trip(
+        done_at: int | None, cause: str, expected: str) -> None:
+    from wmds_bringup.core.report import collect, Topics
+    names = Topics(odom='/o', imu='/i', joint_states='/j', wheel_cmd='/w', accel_ref='/a',
+                   tilt='/t', safety_state='/safety/state', diagnostics='/d', rosout='/r',
+                   parameter_events='/p', drive_joints=(), steer_joints=(),
+                   vehicle_done='/vehicle/done')
+    messages = [_tripped(cause, 2_000_000_000, names)]
+    if done_at is not None:
+        messages.append(SimpleNamespace(topic='/vehicle/done', log_time_ns=done_at,
+                                        decoded=SimpleNamespace(data=True)))
+    messages.sort(key=lambda m: m.log_time_ns)
+    assert collect(messages, names).trip_cause == expected

@@ -34,3 +34,10 @@ def test_a_timeout_not_where_it_is_listed_is_refused(tmp_path: Path,
     monkeypatch.setitem(graph_testing.SUPERVISION_TIMEOUTS, 'no_such_timeout', ('watchdog',))
     with pytest.raises(KeyError, match='no_such_timeout'):
         tolerant_profile(tmp_path)
+
+
+@pytest.mark.parametrize('factor', [0.5, float('nan'), float('inf')])
+def test_a_factor_that_would_tighten_or_lose_supervision_is_refused(
+        tmp_path: Path, factor: float) -> None:
+    with pytest.raises(ValueError, match='time-out factor'):
+        tolerant_profile(tmp_path, factor=factor)

@@ -18,12 +18,13 @@ Run one role per process::
     python -m wmds_bringup.bench_floor sink --out floor.json
 
 The sink writes its latencies [ms] and arrival times (system clock) [s] as JSON
-on SIGINT/SIGTERM.
+on SIGINT/SIGTERM. SIGUSR1 prints every thread's stack on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import gc
 import json
 import signal
@@ -37,7 +38,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from wmds_common.node import make_executor
 from wmds_common.realtime import apply_sched_priority
-from wmds_common.topics import STREAM_QOS, WHEEL_JOINTS
+from wmds_common.topics import LATEST_QOS, STREAM_QOS, WHEEL_JOINTS
 
 TOPICS = ('/bench_floor/imu', '/bench_floor/accel', '/bench_floor/wheel_cmd')
 
@@ -72,7 +73,8 @@ class Relay(Node):
             self.out = JointState(name=list(WHEEL_JOINTS), position=[0.0] * 6,
                                   velocity=[0.0] * 6, effort=[0.0] * 6)
             self.pub = self.create_publisher(JointState, TOPICS[2], STREAM_QOS)
-            self.create_subscription(AccelStamped, TOPICS[1], self.relay, STREAM_QOS)
+            # as motion_control takes /mca/accel_ref: the newest wins
+            self.create_subscription(AccelStamped, TOPICS[1], self.relay, LATEST_QOS)
 
     def relay(self, msg: Any) -> None:
         """Publish the next message with the stamp of ``msg``."""
@@ -109,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="SCHED_FIFO priority (0: time-shared), as the nodes' parameter")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # where a hung stop waits
     rclpy.init()
     if args.role == 'source':
         node: Node = Source(args.rate)

@@ -106,7 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--sched-priority', type=int, default=0)
     parser.add_argument('--out', required=True, help='JSON file written at the end')
     args = parser.parse_args(argv)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    # Both, explicitly: a process started in the background of a shell without job
+    # control inherits SIGINT ignored, and Python then keeps it so (the record was lost).
+    # The handler only notes the stop: a KeyboardInterrupt raised while the bus was
+    # still being opened once lost the record too (exit by SIGINT, no file).
+    stopping: list[int] = []
+    for stop in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(stop, lambda signum, _frame: stopping.append(signum))
     bus = open_bus({'can_interface': args.interface, 'can_channel': args.channel,
                     'can_bitrate': args.bitrate})
     refusal = apply_sched_priority(args.sched_priority)
@@ -114,13 +120,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f'can_sniffer: {refusal}', file=sys.stderr, flush=True)
     record = BusRecord()
     try:
-        while True:
+        while not stopping:
             msg = bus.recv(0.1)
             if msg is not None:
                 record.add(msg.timestamp or time.time(), msg.arbitration_id, bytes(msg.data),
                            msg.dlc, args.torque_id)
-    except KeyboardInterrupt:
-        pass
     finally:
         bus.shutdown()
         with open(args.out, 'w') as f:

@@ -39,8 +39,9 @@ from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 from wmds_common.background import BackgroundNode
 from wmds_common.process import NodeProcess
-from wmds_common.stall_monitor import (of_the_host, Stall, stall_explaining, StallMonitor,
-                                       summarise, TIMING_TRIP_CAUSES)
+from wmds_common.stall_monitor import (EXPLAINS_TRIP, of_the_host, split, Stall,
+                                       stall_explaining, StallMonitor, summarise,
+                                       TIMING_TRIP_CAUSES)
 import wmds_common.topics as topics
 
 from .core.session import SessionPlan
@@ -51,6 +52,11 @@ __all__ = ['ExitCode', 'SafetyView', 'parse_safety_state', 'GraphProcess', 'Grap
 #: The runner's line when a stall of the whole machine explains a trip
 #: (:mod:`wmds_common.stall_monitor`); tests re-run such a session.
 PLATFORM_STALL_AT_TRIP = 'platform stall at the trip'
+
+#: The runner's line, at the end, listing each host stall long enough to explain a
+#: trip: ``<start, system time [s]> (<length> ms)``, comma-separated. Tests leave
+#: these spans out of what they judge of the closed loop.
+LONG_HOST_STALLS = f'host stalls of {EXPLAINS_TRIP * 1e3:g} ms or more (start [s], length)'
 
 
 #: Nodes whose heartbeat is awaited before the next ones start (see GraphRunner.start).
@@ -293,6 +299,7 @@ class SessionResult:
     events: list[tuple[float, str]] = field(default_factory=list)
     platform_stalls: list[Stall] = field(default_factory=list)   # the machine's, not the graph's
     trip_explained_by: Stall | None = None  # a platform stall that the trip followed
+    trip_stamp: float | None = None     # system time of the trip, the watchdog's [s]
 
     def fail(self, code: ExitCode, reason: str) -> None:
         """Record the first failure (later ones do not overwrite it)."""
@@ -327,12 +334,16 @@ class GraphRunner:
         Watch for stalls of the whole machine during the session
         (:class:`~wmds_common.stall_monitor.StallMonitor`): they are reported at the
         end, and a trip on a timing cause that follows one is said to.
+    stall_threshold : float > 0
+        A probe's wake-up this late is a stall [s] (``wmds bench``: half an input
+        period, the delay that makes a cycle miss).
     """
 
     def __init__(self, plan: SessionPlan, profile: Path, env: Mapping[str, str] | None = None,
                  out: TextIO | None = None, prefixes: Mapping[str, Sequence[str]] | None = None,
                  use_ros2_cli: bool | None = None, startup_timeout: float = 90.0,
-                 quiet_nodes: bool = False, stall_monitor: bool = True) -> None:
+                 quiet_nodes: bool = False, stall_monitor: bool = True,
+                 stall_threshold: float = 0.005) -> None:
         self.plan = plan
         self.profile = profile
         self.env = dict(os.environ if env is None else env)
@@ -344,7 +355,9 @@ class GraphRunner:
         self.quiet_nodes = quiet_nodes
         self.processes: dict[str, GraphProcess] = {}
         self.monitor: GraphMonitor | None = None
-        self.stall_monitor = StallMonitor() if stall_monitor else None
+        self.stall_monitor = StallMonitor(threshold=stall_threshold,
+                                          period=min(0.002, stall_threshold / 2)
+                                          ) if stall_monitor else None
         self.result = SessionResult()
         self.interrupted = threading.Event()
         self._stopping: set[str] = set()
@@ -475,14 +488,15 @@ class GraphRunner:
         """Print the trip cause, and the platform stall it followed if there is one."""
         self.result.trip_cause = view.cause
         self.say(f'watchdog TRIPPED: {view.cause}')
+        try:
+            self.result.trip_stamp = float(view.values.get('trip_stamp', ''))
+        except ValueError:
+            pass
         monitor = self.stall_monitor
         if monitor is None or not monitor.realtime:
             return
-        if view.values.get('trip_cause', '') not in TIMING_TRIP_CAUSES:
-            return
-        try:
-            trip_time = float(view.values.get('trip_stamp', ''))
-        except ValueError:
+        trip_time = self.result.trip_stamp
+        if view.values.get('trip_cause', '') not in TIMING_TRIP_CAUSES or trip_time is None:
             return
         time.sleep(0.1)  # the probes' lines of a stall that just ended
         stalls = monitor.stalls()
@@ -708,6 +722,10 @@ class GraphRunner:
             self.result.platform_stalls = stalls
             self.say(f'platform stalls of {self.stall_monitor.threshold * 1e3:g} ms or more '
                      f'during the session: {summarise(stalls)}')
+            long = [x for x in split(stalls)[0] if x.late >= EXPLAINS_TRIP]
+            if long:
+                self.say(f'{LONG_HOST_STALLS}: ' + ', '.join(
+                    f'{x.start:.3f} ({x.late * 1e3:.0f} ms)' for x in long))
 
     def interrupt(self) -> None:
         """Ctrl-C: stop the session in order (a second one shortens the waits)."""

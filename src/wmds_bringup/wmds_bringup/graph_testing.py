@@ -5,13 +5,14 @@ recorder's), into per-topic lists of (log time [s], message).
 
 :func:`tolerant_profile` writes the profile with every supervision time-out
 (heartbeats, stale state, loop overrun, inverter and relay-module time-outs)
-multiplied by a factor. The whole-graph tests are functional: they prove the
-arming, the manoeuvre, the bag and the ordered stop, and must not fail because
-the machine paused. This project's CI machine is a VM whose host takes both CPUs
-for up to ~160 ms about once a minute (README.md, "When the machine stalls"),
-three times the profiles' 50 ms. The 50 ms themselves are proven where they are
-the subject: the watchdog's tests (a heartbeat 50 ms late trips) and ``wmds
-bench`` (latency, missed cycles, trip latencies with the shipped profile).
+multiplied by a factor (:mod:`wmds_bringup.core.supervision`). The whole-graph
+tests are functional: they prove the arming, the manoeuvre, the bag and the
+ordered stop, and must not fail because the machine paused. This project's CI
+machine is a VM whose host takes both CPUs for up to ~160 ms about once a minute
+(README.md, "When the machine stalls"), three times the profiles' 50 ms. The 50
+ms themselves are proven where they are the subject: the watchdog's tests (a
+heartbeat 50 ms late trips) and ``wmds bench`` (latency, missed cycles, trip
+latencies with the shipped profile).
 
 :func:`rerun_after_platform_stalls` repeats a session that still ended in a trip
 which ``wmds run`` traced to a stall of the whole machine
@@ -35,24 +36,14 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from .core.supervision import scaled_timeouts_profile, SUPERVISION_TIMEOUTS
+
 #: Node names (= executables).
 NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant', 'recorder')
 
 __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'series',
            'stamp_s', 'rerun_after_platform_stalls', 'tolerant_profile',
            'SUPERVISION_TIMEOUTS']
-
-#: The profile's supervision time-outs, which a pause of the machine runs out
-#: (name → the sections that hold it). Each relation the nodes check between them
-#: (e.g. the watchdog's loop_overrun against the relay module's relay_timeout_ms)
-#: is linear, so one factor for all keeps every set consistent.
-SUPERVISION_TIMEOUTS = {
-    'heartbeat_timeout': ('watchdog',), 'loop_overrun': ('watchdog',),
-    'odom_timeout': ('watchdog', 'mca'), 'drive_status_timeout': ('watchdog',),
-    'relay_status_timeout': ('watchdog',), 'relay_feedback_grace': ('watchdog',),
-    'state_timeout': ('motion_control',), 'input_max_age': ('mca',),
-    'cmd_timeout': ('can_bridge',), 'reply_timeout': ('can_bridge',),
-    'inverter_can_timeout_ms': ('/**',), 'relay_timeout_ms': ('/**',)}
 
 #: Time-out factor of the whole-graph tests: 50 ms become 500 ms. x5 was not enough:
 #: once the watchdog's own loop came 160 ms late (> 150 ms) in a CI run.
@@ -62,6 +53,15 @@ TEST_TIMEOUT_FACTOR = 10.0
 SESSION_ATTEMPTS = 3
 
 T = TypeVar('T')
+
+
+def tolerant_profile(directory: Path, factor: float = TEST_TIMEOUT_FACTOR,
+                     profile: str = 'prototype') -> Path:
+    """The whole-graph tests' profile: ``profile``'s supervision time-outs x ``factor``.
+
+    See :func:`wmds_bringup.core.supervision.scaled_timeouts_profile`.
+    """
+    return scaled_timeouts_profile(directory, factor, profile)
 
 
 def stamp_s(stamp: Any) -> float:
@@ -167,32 +167,6 @@ def run_wmds(args: Sequence[str], env: Mapping[str, str], timeout: float = 600.0
     session = start_wmds(args, env, cwd)
     code = session.wait(timeout)
     return code, session.output()
-
-
-def tolerant_profile(directory: Path, factor: float = TEST_TIMEOUT_FACTOR,
-                     profile: str = 'prototype') -> Path:
-    """Write ``profile`` with :data:`SUPERVISION_TIMEOUTS` times ``factor``; return its path.
-
-    Raises KeyError naming a time-out that is not where :data:`SUPERVISION_TIMEOUTS`
-    says (a renamed parameter must not silently keep its tight value).
-    """
-    import yaml
-    from wmds_common.core.profiles import load_profile
-    source = load_profile(profile)
-    sections = {node: dict(params) for node, params in source.sections.items()}
-    for name, nodes in SUPERVISION_TIMEOUTS.items():
-        for node in nodes:
-            if name not in sections.get(node, {}):
-                raise KeyError(f'{name} is not in section {node} of {source.path}')
-            value = sections[node][name] * factor
-            sections[node][name] = int(round(value)) if isinstance(
-                sections[node][name], int) else float(value)
-    path = Path(directory) / f'{source.name}_timeouts_x{factor:g}.yaml'
-    path.write_text(f'# {source.path} with the supervision time-outs x {factor:g} '
-                    '(wmds_bringup.graph_testing.tolerant_profile)\n'
-                    + yaml.safe_dump({node: {'ros__parameters': params}
-                                      for node, params in sections.items()}, sort_keys=False))
-    return path
 
 
 def read_bag(path: str | os.PathLike[str]) -> dict[str, list[tuple[float, Any]]]:

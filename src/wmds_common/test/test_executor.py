@@ -18,11 +18,18 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from wmds_common.executor import StreamExecutor
 from wmds_common.node import make_executor
-from wmds_common.topics import STREAM_QOS
+
+#: Deeper than the 300 messages of the delivery test on every endpoint, so that
+#: no history can overflow however late a thread runs: a message missing or
+#: repeated is then the executor's doing. With STREAM_QOS (depth 100) one CI run's
+#: probe, on the stock executor and sharing this process's GIL, got fewer than 300
+#: echoes although the subject had received all 300 pings.
+LOSSLESS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 pytestmark = pytest.mark.graph
 
@@ -38,8 +45,8 @@ class _Subject:
         self.received: list[int] = []
         self.timer_calls: list[float] = []
         self.triggers = 0
-        self.echo = self.node.create_publisher(Header, 'echo', STREAM_QOS)
-        self.node.create_subscription(Header, 'ping', self._on_ping, STREAM_QOS)
+        self.echo = self.node.create_publisher(Header, 'echo', LOSSLESS_QOS)
+        self.node.create_subscription(Header, 'ping', self._on_ping, LOSSLESS_QOS)
         self.node.create_timer(timer_period, self._on_timer)
         self.node.create_service(Trigger, 'poke', self._on_poke)
         self.executor = StreamExecutor(context=self.context)
@@ -86,8 +93,8 @@ def subject(ros_domain: int) -> Iterator[_Subject]:
 
 
 def test_every_message_is_delivered_once_and_in_order(subject: _Subject, probe: Any) -> None:
-    probe.subscribe('echo', Header)
-    pub = probe.publisher('ping', Header)
+    probe.subscribe('echo', Header, LOSSLESS_QOS)
+    pub = probe.publisher('ping', Header, LOSSLESS_QOS)
     probe.wait_for(lambda: pub.get_subscription_count() > 0, timeout=20.0)
     for i in range(300):
         pub.publish(Header(frame_id=str(i)))
@@ -95,9 +102,11 @@ def test_every_message_is_delivered_once_and_in_order(subject: _Subject, probe: 
     probe.wait_for(lambda: len(subject.received) >= 300, timeout=30.0)
     time.sleep(0.3)  # a duplicate would arrive now
     assert subject.received == list(range(300))
-    echoed = probe.wait_for(lambda: len(probe.messages('echo')) >= 300 and probe.messages('echo'),
-                            timeout=20.0)
-    assert [int(m.frame_id) for m in echoed] == list(range(300))
+    probe.wait_for(lambda: len(probe.messages('echo')) >= 300, timeout=20.0)
+    time.sleep(0.3)
+    echoed = [int(m.frame_id) for m in probe.messages('echo')]
+    assert echoed == list(range(300)), (
+        f'{len(echoed)} echoes; missing {sorted(set(range(300)) - set(echoed))[:10]}')
     assert not subject.errors
 
 

@@ -5,7 +5,9 @@ process that does other work meanwhile: they need a node that spins by itself
 and that they can close cleanly, whatever the rest of the process does. Each
 gets its own :class:`~rclpy.context.Context` (and so its own ROS domain and
 shutdown), rclpy's stock executor (these observers are not on the control path)
-and a daemon thread, so a forgotten ``close()`` cannot keep the process alive.
+and a daemon thread, so a forgotten ``close()`` cannot keep the process alive;
+a :class:`~wmds_common.clockstep.ClockStepWaker` keeps it spinning across a step
+of the system clock.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+
+from .clockstep import ClockStepWaker
 
 __all__ = ['BackgroundNode']
 
@@ -36,6 +40,7 @@ class BackgroundNode:
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._waker = ClockStepWaker(self.executor, self.node.get_logger())
         self._thread = threading.Thread(target=self._spin, name=f'spin-{name}', daemon=True)
         self._thread.start()
 
@@ -76,6 +81,7 @@ class BackgroundNode:
 
     def close(self) -> None:
         """Destroy the node and shut its context down."""
+        self._waker.stop()
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

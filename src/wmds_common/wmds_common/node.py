@@ -8,7 +8,9 @@
   timer of its own) and the node's status on /diagnostics, built from named
   conditions, so that several causes can be active and each one is named.
 - :func:`run_node`: ``main()`` in the Jazzy form: init, spin, clean exit on
-  SIGINT/SIGTERM (code 0), refused configuration (code 2).
+  SIGINT/SIGTERM (code 0), refused configuration (code 2); a
+  :class:`~wmds_common.clockstep.ClockStepWaker` keeps the spin going across a
+  step of the system clock.
 """
 
 from __future__ import annotations
@@ -26,14 +28,17 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.timer import Timer
 from std_msgs.msg import Header
 
+from .clockstep import ClockStepWaker
 from .core.params import ConfigError, ParamSpec, validate_value, validate_values
 from .executor import StreamExecutor
 from .realtime import apply_sched_priority
@@ -136,12 +141,12 @@ class Health:
     period : float > 0
         Period of the regular /diagnostics publication [s].
     heartbeat_period : float >= 0
-        Smallest interval between two heartbeats [s]; :meth:`beat` may be called
-        every cycle.
+        Smallest interval between two heartbeats [s] (the profile's
+        ``heartbeat_period``); :meth:`beat` may be called every cycle.
     """
 
-    def __init__(self, node: Node, hold: float = 1.0, period: float = 0.5,
-                 heartbeat_period: float = 0.01) -> None:
+    def __init__(self, node: Node, heartbeat_period: float, hold: float = 1.0,
+                 period: float = 0.5) -> None:
         self._node = node
         self._name = node.get_name()
         self._hold = hold
@@ -245,6 +250,10 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               "SCHED_FIFO priority of every thread of the node's process, 1 (low) to 98; "
               '0 = the normal time-sharing scheduler (wmds_common.realtime)',
               default=0, lower=0, upper=98, read_only=True),
+    ParamSpec('heartbeat_period', 'float',
+              'smallest interval between two /wmds/heartbeat messages of the node; the '
+              "watchdog's heartbeat_timeout must exceed it by two of its loops [s]",
+              lower=0.001, upper=1.0, unit='s', read_only=True),
 )
 
 
@@ -262,17 +271,32 @@ class WmdsNode(Node):
     """
 
     def __init__(self, name: str, specs: Sequence[ParamSpec], **kwargs: Any) -> None:
+        self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         super().__init__(name, **kwargs)
         specs = tuple(specs) + tuple(s for s in NODE_SPECS if s not in specs)
         self.specs = {spec.name: spec for spec in specs}
         self.params = declare_parameters(self, specs)
-        self.health = Health(self)
+        self.health = Health(self, self.params['heartbeat_period'])
         refused = apply_sched_priority(self.params['sched_priority'])
         if refused:
             self.health.warn('sched_priority', refused)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._closed = False
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[[], Any],
+                     callback_group: Any = None, clock: Clock | None = None,
+                     autostart: bool = True) -> Timer:
+        """Create a timer on the steady clock, unless ``clock`` names another.
+
+        rclpy's default, the node's ROS clock, is the system clock when no simulated
+        time is in use, and a timer on it waits, after the system clock is stepped
+        back, until that clock comes back to its next call: a plant stopped
+        publishing for the 5 s of such a step. The graph's loops, heartbeats and
+        status timers keep their rate on elapsed time, as their deadlines do.
+        """
+        return super().create_timer(timer_period_sec, callback, callback_group,
+                                    self._steady_clock if clock is None else clock, autostart)
 
     def refuse_parameter_change(self, spec: ParamSpec, value: Any) -> str:
         """Return a reason to refuse a change at run time, or ``''`` to accept it."""
@@ -345,7 +369,12 @@ def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
         # (20-50 ms with every thread of the node stopped, against 50 ms time-outs).
         gc.collect()
         gc.freeze()
-        rclpy.spin(node, executor=make_executor())
+        executor = make_executor()
+        waker = ClockStepWaker(executor, node.get_logger())
+        try:
+            rclpy.spin(node, executor=executor)
+        finally:
+            waker.stop()
     except ConfigError as exc:
         logger = rclpy.logging.get_logger(name)
         for problem in exc.problems:

@@ -132,6 +132,18 @@ class Probe(BackgroundNode):
                 return None
             time.sleep(interval)
 
+    @classmethod
+    def wait_latest(cls, messages: list[Any], predicate: Callable[[Any], bool],
+                    timeout: float) -> Any:
+        """Wait until the newest of ``messages`` (a list from :meth:`subscribe`) passes.
+
+        Returns that message, or None. A latched topic's value may arrive after
+        other topics that say the node is ready: indexing ``messages[-1]`` at once
+        failed a CI run on an empty list.
+        """
+        return cls.wait_for(lambda: bool(messages) and predicate(messages[-1]) and messages[-1],
+                            timeout)
+
     def now(self) -> float:
         """The probe's ROS time [s]."""
         return self.node.get_clock().now().nanoseconds * 1e-9

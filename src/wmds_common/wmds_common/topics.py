@@ -31,20 +31,19 @@ DRIVE_JOINTS = ('wheel_1_drive', 'wheel_2_drive', 'wheel_3_drive')
 STEER_JOINTS = ('wheel_1_steer', 'wheel_2_steer', 'wheel_3_steer')
 WHEEL_JOINTS = DRIVE_JOINTS + STEER_JOINTS
 
-#: Node names (= executable names) and the package of each.
-NODE_PACKAGES = {
-    'vehicle_input': 'wmds_mca',
-    'mca': 'wmds_mca',
-    'motion_control': 'wmds_motion_control',
-    'can_bridge': 'wmds_drive_can',
-    'watchdog': 'wmds_safety',
-    'plant': 'wmds_sim',
-    'recorder': 'wmds_bringup',
-}
-
 #: Streams: reliable, with a history deep enough (0.5 s at 200 Hz) that a reader
 #: starved of CPU for a moment (the recorder, a loaded machine) loses nothing.
 STREAM_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST,
+                        durability=DurabilityPolicy.VOLATILE)
+
+#: A controller's inputs (measurements, the reference it follows): the newest sample
+#: wins. A node starved of CPU for a moment acts on the latest state when it runs
+#: again instead of working off a queue of old ones; with STREAM_QOS one starved
+#: motion_control ran half a second behind the plant, on half-second-old odometry,
+#: until the session tripped. The watchdog and the recorder keep STREAM_QOS: they
+#: must see every sample.
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST,
                         durability=DurabilityPolicy.VOLATILE)
 

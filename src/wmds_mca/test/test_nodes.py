@@ -105,11 +105,15 @@ def test_chain_propagates_stamps_and_equals_the_pure_core(probe: Probe, graph_en
               if (m.linear_acceleration.x, m.linear_acceleration.y, m.angular_velocity.z)
               != (0.0, 0.0, 0.0)]
     assert len(moving) > 700, 'the manoeuvre did not reach the probe'
-    # every output of the manoeuvre and after carries the stamp of an input (the probe
-    # may have joined the stream late: the comparison starts at rest)
+    # every output of the manoeuvre and after carries the stamp of an input. The probe
+    # may have joined the stream late, or (time-shared, beside real-time nodes) lost a
+    # few samples while the base was still at rest; a clean-clone run lost five, 65 ms
+    # before the start. The comparison starts after the last of those, still at rest,
+    # where the core's fresh state equals the node's (zero inputs from rest keep every
+    # filter at zero); an output of the manoeuvre itself with an unseen stamp fails.
     unknown = [t for t in outputs if t not in by_stamp]
     begin = max(unknown, default=-math.inf)
-    assert begin < moving[0] - 0.1, f'outputs with stamps not seen on /vehicle/imu: {unknown}'
+    assert begin < moving[0], f'outputs with stamps not seen on /vehicle/imu: {unknown}'
     assert sum(m.linear_acceleration.x < -5.99 for m in inputs) > 150   # the braking phase
     # the pure core on the same accepted samples, from rest
     core = Mca(core_params(profile_path, **overrides))
@@ -205,30 +209,49 @@ def test_bad_input_is_dropped_with_an_error_naming_the_cause(
         assert probe.wait_for(lambda: imu.get_subscription_count() > 0, 30.0)
         assert probe.wait_for(lambda: statuses(probe, 'mca'), 30.0)
 
-        def good() -> float:
-            t = probe.now()
-            imu.publish(imu_msg(t, 1.0, -1.0, 0.1))
-            return t
+        good_stamps: list[float] = []
 
-        t = good()
-        assert probe.wait_for(lambda: any(stamp_seconds(m.header.stamp) == t for m in accel),
-                              20.0)
+        def accepted(t: float) -> bool:
+            return any(stamp_seconds(m.header.stamp) == t for m in accel)
+
+        def good() -> float:
+            """Publish fresh good samples until one passes (a late delivery makes one old)."""
+            for _ in range(5):
+                t = probe.now()
+                imu.publish(imu_msg(t, 1.0, -1.0, 0.1))
+                good_stamps.append(t)
+                if probe.wait_for(lambda t=t: accepted(t), 2.0):
+                    return t
+            raise AssertionError(f'none of 5 good samples passed: {statuses(probe, "mca")}')
+
+        good()
         for fields, text in BAD_INPUTS:
-            last = good()
-            time.sleep(0.05)
-            stamp = probe.now() - fields.get('age', 0.0)
-            if fields.get('backwards'):
-                stamp = last - 0.01
-            values = {k: v for k, v in fields.items() if k in ('a_x', 'a_y', 'yaw_rate')}
-            imu.publish(imu_msg(stamp, **values))
-            bad_stamps.append(stamp)
-            found = wait_status(probe, 'mca', ERROR, text)
+            # A sample delivered more than input_max_age late is dropped as old, rightly,
+            # before any other check: one CI run's backwards sample came 219 ms late.
+            # That cause, and only it, allows another attempt.
+            for attempt in range(3):
+                last = good()
+                time.sleep(0.05)
+                stamp = probe.now() - fields.get('age', 0.0)
+                if fields.get('backwards'):
+                    stamp = last - 0.01
+                values = {k: v for k, v in fields.items() if k in ('a_x', 'a_y', 'yaw_rate')}
+                seen_before = len(statuses(probe, 'mca'))
+                imu.publish(imu_msg(stamp, **values))
+                bad_stamps.append(stamp)
+                found = probe.wait_for(
+                    lambda n=seen_before: [s for s in statuses(probe, 'mca')[n:]
+                                           if s.level[0] == ERROR and text in s.message],
+                    5.0 if attempt < 2 else 20.0)
+                if found:
+                    break
+                seen = [s.message for s in statuses(probe, 'mca')[seen_before:]]
+                assert any('ms old, must be at most' in m for m in seen), (
+                    f'no ERROR naming {text!r}, and none saying the sample came late: {seen}')
             seen = [s.message for s in statuses(probe, 'mca')]
-            assert found, f'no ERROR naming {text!r}: {seen}'
+            assert found, f'no ERROR naming {text!r} in 3 attempts: {seen}'
             assert 'sample dropped' in found[0].message
-            after = good()                               # and the chain goes on
-            assert probe.wait_for(lambda t=after: any(stamp_seconds(m.header.stamp) == t
-                                                      for m in accel), 20.0)
+        good()                                           # and the chain goes on
     finally:
         assert mca.stop() == 0
     published = [stamp_seconds(m.header.stamp) for m in accel]
@@ -236,9 +259,12 @@ def test_bad_input_is_dropped_with_an_error_naming_the_cause(
     values = [v for m in accel for v in (m.accel.linear.x, m.accel.linear.y, m.accel.angular.z)]
     values += [v for m in tilt for v in (m.vector.x, m.vector.y)]
     assert values and all(math.isfinite(v) for v in values)
-    dropped = [s for s in statuses(probe, 'mca') if any(
-        kv.key == 'dropped_inputs' and kv.value == str(len(BAD_INPUTS)) for kv in s.values)]
-    assert dropped
+    # Every bad sample and every good one that came too late, counted, none more.
+    late_good = len(set(good_stamps) - set(published))
+    expected = str(len(bad_stamps) + late_good)
+    counts = [kv.value for s in statuses(probe, 'mca') for kv in s.values
+              if kv.key == 'dropped_inputs']
+    assert expected in counts, f'dropped_inputs {counts[-3:]}, expected {expected}'
 
 
 def test_missing_odom_is_an_error_except_in_bypass(probe: Probe, graph_env: dict,

@@ -91,7 +91,8 @@ class McaNode(WmdsNode):
                                                 topics.STREAM_QOS)
         self._tilt_pub = self.create_publisher(Vector3Stamped, topics.TILT, topics.STREAM_QOS)
         self.create_subscription(Imu, topics.VEHICLE_IMU, self._on_imu, topics.STREAM_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.STREAM_QOS)
+        # every input sample feeds the filters; of the base's state only the newest counts
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.LATEST_QOS)
         for key, value in self._count.items():
             self.health.set_value(key, value)
         self.health.set_value('bypass', str(self._bypass).lower())

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 import math
+import os
+import signal
 import time
 from typing import Any
 
@@ -274,3 +276,31 @@ def test_mca_to_motion_control_over_dds(graph_env: dict[str, str], profile_path:
         assert run_until(stale, 20.0, a_x=-3.0, odom=False)
     assert mc.returncode == 0, mc.output()[-2000:]
     assert mca.returncode == 0, mca.output()[-2000:]
+
+
+def test_a_late_node_acts_on_the_newest_demand_not_on_a_backlog(
+        node: NodeProcess, probe: Probe) -> None:
+    """Frozen for 0.3 s while demands and states come on, the node resumes with the newest.
+
+    topics.LATEST_QOS: with a queue (the stream QoS) the first command after the
+    pause carried the oldest demand sent during it, 0.3 s old.
+    """
+    cmds = probe.subscribe(topics.WHEEL_CMD, JointState)
+    feed = Feeder(probe)
+    assert feed.run_until(lambda: len(cmds) > 0, 30.0, accel=(0.5, 0.0, 0.0)), node.output()
+    os.kill(node.pid, signal.SIGSTOP)
+    try:
+        time.sleep(0.05)
+        before = len(feed.sent_stamps)
+        for _ in range(30):
+            feed.cycle(accel=(0.5, 0.0, 0.0))
+            time.sleep(0.01)
+        paused = feed.sent_stamps[before:]
+        count = len(cmds)
+    finally:
+        os.kill(node.pid, signal.SIGCONT)
+    assert probe.wait_for(lambda: len(cmds) > count, 20.0), node.output()
+    first = stamp_seconds(cmds[count].header.stamp)
+    assert first in paused[-3:], (
+        f'first command after the pause carries demand {paused.index(first) + 1} of the '
+        f'{len(paused)} sent during it' if first in paused else f'stamp {first} not sent')

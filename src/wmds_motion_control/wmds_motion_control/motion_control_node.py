@@ -99,10 +99,12 @@ class MotionControlNode(WmdsNode):
         self._velocity = [0.0] * 6
         self._effort = [0.0] * 6
         self._pub = self.create_publisher(JointState, topics.WHEEL_CMD, topics.STREAM_QOS)
+        # The newest reference and state win (topics.LATEST_QOS): late, the node acts on
+        # the present, not on a backlog.
         self.create_subscription(AccelStamped, topics.ACCEL_REF, self._on_accel_ref,
-                                 topics.STREAM_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.STREAM_QOS)
-        self.create_subscription(Imu, topics.IMU, self._on_imu, topics.STREAM_QOS)
+                                 topics.LATEST_QOS)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.LATEST_QOS)
+        self.create_subscription(Imu, topics.IMU, self._on_imu, topics.LATEST_QOS)
         self.create_subscription(Bool, topics.SAFETY_STOP, self._on_stop, topics.LATCHED_QOS)
         self.health.set_value('setup', self.config.setup.value)
         self.health.set_value('stopped', 'true (no /safety/stop yet)')

@@ -15,8 +15,12 @@ def test_doctests() -> None:
     assert result.failed == 0 and result.attempted > 0
 
 
+#: What the watchdog node declares: its own table and every node's (heartbeat_period).
+NODE_TABLE = SPECS + NODE_SPECS
+
+
 def _values(**kw: object) -> dict:
-    values = validate_values(SPECS, load_profile('prototype').for_node('watchdog'))
+    values = validate_values(NODE_TABLE, load_profile('prototype').for_node('watchdog'))
     values.update(kw)
     return values
 
@@ -24,9 +28,9 @@ def _values(**kw: object) -> dict:
 @pytest.mark.parametrize('profile', PROFILES)
 def test_every_profile_sets_a_valid_watchdog(profile: str) -> None:
     section = load_profile(profile).sections['watchdog']
-    names = {spec.name for spec in SPECS + NODE_SPECS}
+    names = {spec.name for spec in NODE_TABLE}
     assert set(section) <= names, f'unknown keys {set(section) - names}'
-    values = validate_values(SPECS, load_profile(profile).for_node('watchdog'))
+    values = validate_values(NODE_TABLE, load_profile(profile).for_node('watchdog'))
     assert wc.config_problems(values) == []
     for key, value in section.items():
         if isinstance(value, float):
@@ -48,6 +52,8 @@ def test_interface_names_and_defaults() -> None:
 
 @pytest.mark.parametrize('change, rule', [
     ({'heartbeat_timeout': 0.02}, '2·loop_period'),
+    ({'heartbeat_timeout': 0.05, 'heartbeat_period': 0.03},
+     'heartbeat_timeout = 0.05 s, must be > heartbeat_period + 2·loop_period = 0.05 s'),
     ({'loop_overrun': 0.01}, 'loop_overrun = 0.01 s, must be > loop_period'),
     ({'loop_overrun': 0.04}, 'a late loop must still feed the module'),
     ({'relay_feedback_grace': 0.2}, 'time the module needs to close'),

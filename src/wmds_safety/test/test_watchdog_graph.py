@@ -157,7 +157,7 @@ class Graph:
             time.sleep(settle)
             s = self.state()
             if s['state'] == 'ARMED' and s['relay_closed'] == 'true':
-                assert self.probe.wait_for(lambda: self.stops[-1].data is False, 10.0)
+                assert self.probe.wait_latest(self.stops, lambda m: m.data is False, 10.0)
                 return
             attempts.append(f'{s["state"]}: {s["trip_message"]}')
         pytest.fail(f'not armed within {timeout} s: ' + ' | '.join(attempts[-5:])
@@ -167,8 +167,8 @@ class Graph:
         s = self.wait_state(lambda s: s['state'] == 'TRIPPED')
         assert s['trip_cause'] in causes, s
         assert text in s['trip_message'], s
-        assert self.probe.wait_for(lambda: self.stops[-1].data is True, 10.0)
-        assert self.probe.wait_for(lambda: self.relay_closed[-1].data is False, 10.0)
+        assert self.probe.wait_latest(self.stops, lambda m: m.data is True, 10.0)
+        assert self.probe.wait_latest(self.relay_closed, lambda m: m.data is False, 10.0)
         assert self.probe.wait_for(lambda: self.plant_status().get('relay_closed') == 'False',
                                    10.0), self.plant_status()
         return s
@@ -245,7 +245,7 @@ def test_plant_or_bridge_killed_or_frozen(graph: Graph, victim: str, sig: int) -
     assert s['trip_cause'] in ('heartbeat_lost', 'missing_status'), s
     graph.wait_state(lambda s: f'heartbeat lost: {victim}' in s['trip_message']
                      + s['later_causes'])
-    assert graph.probe.wait_for(lambda: graph.stops[-1].data is True, 10.0)
+    assert graph.probe.wait_latest(graph.stops, lambda m: m.data is True, 10.0)
     if sig == signal.SIGSTOP:
         graph.procs[victim].signal(signal.SIGCONT)
     if victim != 'plant':  # a dead plant cannot report its relay; a live one must
@@ -320,7 +320,7 @@ def test_chain_node_killed_or_frozen(graph: Graph, victim: str, sig: int) -> Non
     # the victim's heartbeat, unless a neighbour reported its silence first
     graph.wait_state(lambda s: f'heartbeat lost: {victim}' in s['trip_message']
                      + s['later_causes'])
-    assert graph.probe.wait_for(lambda: graph.stops[-1].data is True, 10.0)
+    assert graph.probe.wait_latest(graph.stops, lambda m: m.data is True, 10.0)
     assert graph.probe.wait_for(lambda: graph.plant_status().get('relay_closed') == 'False',
                                 10.0)
     if sig == signal.SIGSTOP:

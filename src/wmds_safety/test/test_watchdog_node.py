@@ -81,7 +81,7 @@ class Rig:
             s['state'] == 'ARMED' and s['relay_closed'] == 'true'))
         assert s['state'] == 'ARMED', f'tripped while arming: {s["trip_message"]}'
         assert self.module is None or self.module.wait_closed(True, 10.0)
-        assert self.probe.wait_for(lambda: self.stops and self.stops[-1].data is False, 10.0)
+        assert self.probe.wait_latest(self.stops, lambda m: m.data is False, 10.0)
 
     def assert_tripped(self, cause: str, node: str | None = None, text: str = ''
                        ) -> dict[str, str]:
@@ -93,8 +93,8 @@ class Rig:
         assert text in s['trip_message'], s
         if self.module is not None:
             assert self.module.wait_closed(False, 10.0)
-        assert self.probe.wait_for(lambda: self.stops[-1].data is True, 10.0)
-        assert self.probe.wait_for(lambda: self.relay_closed[-1].data is False, 10.0)
+        assert self.probe.wait_latest(self.stops, lambda m: m.data is True, 10.0)
+        assert self.probe.wait_latest(self.relay_closed, lambda m: m.data is False, 10.0)
         return s
 
     def close(self) -> None:
@@ -120,7 +120,8 @@ def test_arm_closes_the_relay_and_releases_stop(rig: Rig) -> None:
     rig.start()
     s = rig.wait_ready()
     assert s['state'] == 'DISARMED' and s['checks'] == 'all passing'
-    assert rig.stops[-1].data is True and not rig.module.closed
+    assert rig.probe.wait_latest(rig.stops, lambda m: m.data is True, 10.0)
+    assert not rig.module.closed
     rig.arm()
     s = rig.state()
     assert s['heartbeat_age/mca'] != 'missing' and float(s['geofence_margin']) > 0.0
@@ -394,7 +395,8 @@ def test_refused_configuration_exits_2_naming_the_rule(graph_env: dict[str, str]
                        env=graph_env).start()
     assert proc.proc.wait(30.0) == 2
     out = proc.output()
-    assert 'crosses edge' in out and 'heartbeat_timeout = 0.01 s, must be > 2·loop_period' in out
+    assert 'crosses edge' in out
+    assert 'heartbeat_timeout = 0.01 s, must be > heartbeat_period + 2·loop_period' in out
 
 
 # ---------------------------------------------------------------- the watchdog's own end

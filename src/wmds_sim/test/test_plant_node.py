@@ -19,11 +19,13 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import Imu
 from sim_bus_client import BusClient
+from std_msgs.msg import Header
 from std_srvs.srv import SetBool
-from wmds_common.core.profiles import resolve_profile
+from wmds_common.core.profiles import load_profile, resolve_profile
+from wmds_common.msgs import stamp_seconds
 from wmds_common.process import NodeProcess
 from wmds_common.testing import graph_env, Probe, unique_can_channel, unique_domain_id
-from wmds_common.topics import DIAGNOSTICS, IMU, ODOM
+from wmds_common.topics import DIAGNOSTICS, HEARTBEAT, IMU, ODOM
 
 pytestmark = pytest.mark.graph
 
@@ -224,6 +226,88 @@ def test_odom_imu_and_diagnostics_are_published(plant: Plant) -> None:
     assert st is not None
     values = {kv.key: kv.value for kv in st.values}
     assert values['relay_closed'] == 'False' and values['brake_state'] == 'pads_down'
+
+
+def _beat_intervals(beats: list[Header]) -> list[float]:
+    stamps = [stamp_seconds(m.stamp) for m in list(beats) if m.frame_id == 'plant']
+    return [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+
+
+@pytest.mark.parametrize('period', [None, 0.05])
+def test_heartbeats_come_no_faster_than_the_heartbeat_period(period: float | None) -> None:
+    """The profile's heartbeat_period (or an override) spaces the beats of a node.
+
+    A beat may come early by 20 % of the period (a loop of the same period beats
+    every cycle), never earlier; slower beats are the watchdog's concern.
+    """
+    shipped = load_profile('prototype').for_node('plant')['heartbeat_period']
+    p = Plant(**({} if period is None else {'heartbeat_period': period}))
+    expected = shipped if period is None else period
+    try:
+        beats = p.probe.subscribe(HEARTBEAT, Header)
+        assert p.probe.wait_for(lambda: len(_beat_intervals(beats)) >= 30, 30.0), (
+            f'{len(beats)} heartbeats')
+        intervals = _beat_intervals(beats)
+        assert min(intervals) >= 0.8 * expected - 1e-3, (
+            f'beats {min(intervals) * 1e3:.1f} ms apart, heartbeat_period {expected * 1e3:g} ms')
+    finally:
+        p.close()
+
+
+def _clock_not_settable() -> str:
+    """Why this process cannot step the system clock ('' when it can)."""
+    try:
+        time.clock_settime_ns(time.CLOCK_REALTIME, time.time_ns())  # a step of about 0
+    except OSError as exc:
+        return f'stepping the system clock needs CAP_SYS_TIME: {exc}'
+    return ''
+
+
+CLOCK_STEP = 4.0  # [s] longer than the wait below: a stopped plant cannot pass
+_CLOCK_REFUSED = _clock_not_settable()
+
+
+@pytest.mark.skipif(bool(_CLOCK_REFUSED), reason=_CLOCK_REFUSED)
+def test_rate_and_stamps_follow_steps_of_the_system_clock() -> None:
+    """The system clock stepped forward, then back (net 0): the plant goes on, stamped right.
+
+    Forward: with the stamp offset fixed at start-up, one CI run's plant stamped
+    17.6 s in the past after such a step, for good. Back: the wheels' rmw waits on
+    the system clock, and a plant on its own timers stopped for the step's length.
+    """
+    p = Plant()
+    stepped = 0.0
+    try:
+        odom = p.probe.subscribe(ODOM, Odometry)
+        diag = p.probe.subscribe(DIAGNOSTICS, DiagnosticArray, 10)
+        assert p.probe.wait_for(lambda: len(odom) >= 50, 30.0), 'no odometry'
+        for step in (CLOCK_STEP, -CLOCK_STEP):
+            time.clock_settime_ns(time.CLOCK_REALTIME, time.time_ns() + int(step * 1e9))
+            stepped += step
+            n0 = len(odom)
+            arrived = p.probe.wait_for(lambda n0=n0: len(odom) >= n0 + 100, CLOCK_STEP - 1.0)
+            assert arrived, (f'{len(odom) - n0} odometry messages within {CLOCK_STEP - 1.0:g} s '
+                             f'of a {step:+g} s step of the system clock (200 Hz nominal)')
+            last = odom[-1].header.stamp
+            age = time.time() - (last.sec + 1e-9 * last.nanosec)
+            assert abs(age) < 1.0, f'odometry stamped {age:+.3f} s off after a {step:+g} s step'
+
+        def clock_steps() -> Any:
+            for arr in reversed(diag):
+                for st in arr.status:
+                    values = {kv.key: kv.value for kv in st.values}
+                    if st.name == 'plant' and 'clock_steps' in values:
+                        return values
+            return None
+
+        values = p.probe.wait_for(lambda: (clock_steps() or {}).get('clock_steps') == '2', 10.0)
+        assert values, f'plant diagnostics after two steps: {clock_steps()}'
+        assert float(clock_steps()['largest_clock_step_ms']) == pytest.approx(
+            CLOCK_STEP * 1e3, abs=50.0)
+    finally:
+        if stepped:
+            time.clock_settime_ns(time.CLOCK_REALTIME, time.time_ns() - int(stepped * 1e9))
+        p.close()
 
 
 # ---------------------------------------------------------------------------- relay module

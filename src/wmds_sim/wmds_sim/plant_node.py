@@ -10,6 +10,12 @@ tick runs at most ``max_catch_up`` of simulated time; when the plant falls
 further behind it drops the excess time (simulated time then lags the wall
 clock), counts it and warns on /diagnostics.
 
+Stamps: a sample's stamp is its monotonic time moved onto the ROS (system) clock
+with the offset of :class:`wmds_common.core.clock.WallAnchor`, read every tick, so
+the stamps follow a step of the system clock as every other node's do; the steps
+are counted on /diagnostics (``clock_steps``, ``largest_clock_step_ms``) and one of
+50 ms or more is logged.
+
 CAN: the bus from ``can_interface``, ``can_channel``, ``can_bitrate``; a
 ``can.Notifier`` thread puts the frames for the inverters and the relay module,
 with their arrival time, into a queue; each step takes the frames that arrived
@@ -47,6 +53,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool
 from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.core.clock import describe_step, LOGGED_STEP_NS, WallAnchor
 from wmds_common.core.params import ConfigError, ParamSpec
 from wmds_common.core.vehicle import CAN_SPECS, GRAVITY, VEHICLE_SPECS
 from wmds_common.msgs import yaw_quaternion
@@ -81,7 +88,6 @@ class _FrameQueue(can.Listener):
         self.ids = ids
         self.queue: queue.SimpleQueue[tuple[float, CanFrame]] = queue.SimpleQueue()
         self.malformed = 0
-        self._wall_to_mono = time.monotonic() - time.time()
 
     def on_message_received(self, msg: can.Message) -> None:
         if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in self.ids:
@@ -93,7 +99,7 @@ class _FrameQueue(can.Listener):
             self.malformed += 1
             return
         now = time.monotonic()
-        stamp = msg.timestamp + self._wall_to_mono
+        stamp = msg.timestamp + (now - time.time())  # the offset now: the clock may step
         self.queue.put((stamp if abs(stamp - now) < 1.0 else now, frame))
 
 
@@ -128,8 +134,10 @@ class PlantNode(WmdsNode):
         self._sent = 0
         self._send_errors = 0
         self._ticks = 0
-        self._t0_ros = 0
-        self._t0 = -1.0  # the simulated time starts with the first tick
+        self._clock = self.get_clock()
+        self._anchor = WallAnchor()
+        self._dt_ns = int(round(self.dt * 1e9))
+        self._t0_ns = -1  # the simulated time starts with the first tick [monotonic ns]
         self._timer = self.create_timer(1.0 / self.params['step_timer_rate'], self._tick)
         plant = self.cfg.plant
         self.get_logger().info(
@@ -175,12 +183,15 @@ class PlantNode(WmdsNode):
 
     # ------------------------------------------------------------------ loop
     def _tick(self) -> None:
-        now = time.monotonic()
-        if self._t0 < 0.0:
-            self._t0 = now
-            self._t0_ros = self.get_clock().now().nanoseconds
+        mono_ns = time.monotonic_ns()
+        step_ns = self._anchor.update(mono_ns, self._clock.now().nanoseconds,
+                                      time.monotonic_ns())
+        if step_ns:
+            self._on_clock_step(step_ns)
+        if self._t0_ns < 0:
+            self._t0_ns = mono_ns
         sim = self.sim
-        target = int((now - self._t0) / self.dt) - self._dropped_steps
+        target = (mono_ns - self._t0_ns) // self._dt_ns - self._dropped_steps
         n = target - sim.steps
         if n > self._max_steps:
             lost = n - self._max_steps
@@ -197,7 +208,7 @@ class PlantNode(WmdsNode):
                 self._pending.append(self._rx.queue.get_nowait())
             except queue.Empty:
                 break
-        offset = self._t0 + self._dropped_steps * self.dt
+        offset = (self._t0_ns + self._dropped_steps * self._dt_ns) * 1e-9
         for _ in range(max(0, n)):
             t_sim = sim.t
             frames: list[CanFrame] = []
@@ -230,8 +241,18 @@ class PlantNode(WmdsNode):
                 self.health.fault('bus_send', f'CAN send on {describe_bus(self.params)} '
                                   f'failed: {exc} ({self._send_errors} frames lost)')
 
+    def _on_clock_step(self, step_ns: int) -> None:
+        a = self._anchor
+        self.health.set_value('clock_steps', a.steps)
+        self.health.set_value('largest_clock_step_ms', f'{a.largest_step_ns * 1e-6:.3f}')
+        if abs(step_ns) >= LOGGED_STEP_NS:
+            self.get_logger().warn(f'{describe_step(step_ns)}: the stamps of /wmds/odom and '
+                                   f'/wmds/imu follow it')
+
     def _stamp(self, t: float) -> Any:
-        return Time(nanoseconds=self._t0_ros + int(round(t * 1e9))).to_msg()
+        """The stamp of simulated time ``t`` (dropped time included) on the ROS clock."""
+        mono_ns = self._t0_ns + int(round(t * 1e9))
+        return Time(nanoseconds=self._anchor.wall_ns(mono_ns)).to_msg()
 
     def _publish(self, m: Measurement) -> None:
         stamp = self._stamp(m.t + self._dropped_steps * self.dt)

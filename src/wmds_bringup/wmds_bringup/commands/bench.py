@@ -14,15 +14,22 @@ manoeuvre started:
   chain's priority (:mod:`wmds_bringup.can_sniffer`), and how many of them fell in
   a stall of the whole machine (:mod:`wmds_common.stall_monitor`); input samples
   that never came out of the chain (from the bag);
-- platform stalls: wake-ups of a SCHED_FIFO 95 probe late by 5 ms or more, of the
-  host (the wake-up came late) or queued (woken on time, then kept waiting: the
-  machine's real-time load too high, see :mod:`wmds_common.stall_monitor`);
+- platform stalls: wake-ups of a SCHED_FIFO 95 probe late by half an input period
+  or more (the delay that makes a cycle miss), of the host (the wake-up came late)
+  or queued (woken on time, then kept waiting: the machine's real-time load too
+  high, see :mod:`wmds_common.stall_monitor`);
 - CPU per node [% of one core] from /proc;
 - CAN frames/s and the bus load at 500 kbit/s (47 + 8·DLC bits per standard
   frame, bit stuffing not counted);
 - recorder drops (its /diagnostics);
 - trip latencies, from wmds_safety's benchmark (``wmds_safety.trip_bench``);
 - offline analysis speed (``wmds analyze --maneuver urban``).
+
+A session that trips is measured up to the trip (the stream stops there); one
+that tripped after a stall of the host is followed by another for the time still
+to measure. ``--timeout-factor F`` runs the graph with the profile's supervision
+time-outs x F (:mod:`wmds_bringup.core.supervision`): for the 10-minute
+missed-cycle figure on a machine whose pauses outlast the shipped time-outs.
 """
 
 from __future__ import annotations
@@ -46,6 +53,17 @@ from ..can_sniffer import BusRecord, missed_cycles
 
 BUS_BITRATE = 500_000
 
+#: A tripped session's measuring window ends this long before the trip [s].
+TRIP_MARGIN = 0.05
+
+
+def _factor(text: str) -> float:
+    from ..core.supervision import checked_factor
+    try:
+        return checked_factor(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of cli.md (and a few of the bench's own)."""
@@ -56,6 +74,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'missed-cycle target)')
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures here')
     parser.add_argument('--profile', default='prototype', help='profile (default prototype)')
+    parser.add_argument('--timeout-factor', type=_factor, default=1.0, metavar='F',
+                        help="the profile's supervision time-outs x F (default 1: as "
+                             'shipped), for an endurance run on a machine that pauses '
+                             'longer than they allow; the figures say F. The trip '
+                             'latencies are measured as shipped regardless')
     parser.add_argument('--no-trips', action='store_true', help='skip the trip latencies')
     parser.add_argument('--no-offline', action='store_true',
                         help='skip the offline analysis speed')
@@ -89,8 +112,29 @@ def _cpu_seconds(pgid: int) -> float:
     return total / tick
 
 
+def latest_before(history: list[tuple[float, dict[str, str]]], before: float | None
+                  ) -> dict[str, str]:
+    """The last values received before ``before`` [s] (None: the last of all).
+
+    ``history`` holds (receive time [s], values) pairs in time order; empty when
+    none came before.
+    """
+    seen = [v for t, v in history if before is None or t < before]
+    return dict(seen[-1]) if seen else {}
+
+
+def measuring_end(wall1: float, trip_stamp: float | None) -> float:
+    """End of a session's measuring window [s, system time].
+
+    ``wall1``, or :data:`TRIP_MARGIN` before the trip when it tripped earlier.
+    """
+    if trip_stamp is None:
+        return wall1
+    return min(wall1, trip_stamp - TRIP_MARGIN)
+
+
 def _diagnostics_probe(domain_id: int) -> Any:
-    """A background node keeping the latest /diagnostics values of each node (a few Hz)."""
+    """A background node keeping the /diagnostics values of each node, as they came (a few Hz)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from wmds_common.background import BackgroundNode
     import wmds_common.topics as topics
@@ -98,20 +142,22 @@ def _diagnostics_probe(domain_id: int) -> Any:
     class DiagnosticsProbe(BackgroundNode):
         def __init__(self) -> None:
             self.lock = threading.Lock()
-            self.status: dict[str, dict[str, str]] = {}
+            self.status: dict[str, list[tuple[float, dict[str, str]]]] = {}
             super().__init__('wmds_bench', domain_id)
             self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, 50)
 
         def _on_diag(self, msg: Any) -> None:
+            now = time.time()
             with self.lock:
                 for s in msg.status:
-                    self.status[s.name] = {kv.key: kv.value for kv in s.values}
-                    self.status[s.name]['_message'] = s.message
+                    values = {kv.key: kv.value for kv in s.values}
+                    values['_message'] = s.message
+                    self.status.setdefault(s.name, []).append((now, values))
 
-        def values(self, name: str) -> dict[str, str]:
-            """The latest status values of the node ``name``."""
+        def values(self, name: str, before: float | None = None) -> dict[str, str]:
+            """The status values of the node ``name`` (:func:`latest_before`)."""
             with self.lock:
-                return dict(self.status.get(name, {}))
+                return latest_before(self.status.get(name, []), before)
 
     return DiagnosticsProbe()
 
@@ -227,7 +273,10 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     sniff_out = tmp / f'sniff_{rate:g}.json'
     sniffer = _start_sniffer(plan.can_interface, plan.can_channel, torque_id, chain_priority,
                              env, sniff_out)
-    runner = GraphRunner(plan, profile.path, env=env, quiet_nodes=not verbose)
+    # A delay of half a period makes a cycle miss (missed_cycles): the probes report
+    # every such stall of the machine.
+    runner = GraphRunner(plan, profile.path, env=env, quiet_nodes=not verbose,
+                         stall_threshold=0.5 / rate)
     marks: dict[str, Any] = {}
 
     def start() -> None:
@@ -242,7 +291,13 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
         marks['t1'] = time.monotonic()
         marks['wall1'] = time.time()
         marks['cpu1'] = {n: _cpu_seconds(p.pid) for n, p in runner.processes.items()}
-        marks['bridge'] = probe.values('can_bridge')
+        marks['cpu_window'] = marks['t1'] - marks['t0']
+        # A tripped session is measured up to its trip: the stream stops there, and
+        # the chain's latency after it is not the control path's.
+        end = measuring_end(marks['wall1'], runner.result.trip_stamp)
+        marks['t1'] -= marks['wall1'] - end
+        marks['wall1'] = end
+        marks['bridge'] = probe.values('can_bridge', end)
         marks['recorder'] = probe.values('recorder')
 
     runner.say(f'bench at {rate:g} Hz for {duration:g} s (and the floor beside it)')
@@ -263,28 +318,42 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     for key in ('p50', 'p99', 'max'):
         if key in latency:
             figures[f'latency_input_to_can_{key}_ms'] = latency[key]
+    floor_arrivals: list[float] = []
     if floor_out.is_file():
-        floor_lat = percentiles(json.loads(floor_out.read_text())['latencies_ms'][
+        floor_record = json.loads(floor_out.read_text())
+        floor_lat = percentiles(floor_record['latencies_ms'][
             int(2 * rate):])  # drop the floor's first 2 s (discovery)
         for key in ('p50', 'p99', 'max'):
             if key in floor_lat:
                 figures[f'floor_{key}_ms'] = floor_lat[key]
+        floor_arrivals = floor_record.get('arrivals_s', [])
     p99 = figures.get('latency_input_to_can_p99_ms')
     if p99 is not None and figures.get('floor_p99_ms'):
         figures['latency_p99_over_floor'] = p99 / figures['floor_p99_ms']
     wall0, wall1 = marks['wall0'], marks['wall1']
     seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
     stalls, queued = split(seen)
+    if runner.stall_monitor is not None:
+        figures['platform_stall_threshold_ms'] = runner.stall_monitor.threshold * 1e3
     figures['platform_stalls'] = len(stalls)
     figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
     figures['queued_stalls'] = len(queued)
     figures['queued_stall_max_ms'] = max((s.late for s in queued), default=0.0) * 1e3
+    if floor_arrivals:
+        # the same rule at the floor's sink: what Python and DDS alone miss here
+        floor_missed, _, floor_gaps = missed_cycles(floor_arrivals, 1.0 / rate, wall0, wall1)
+        figures['floor_missed_cycles'] = floor_missed
+        figures['floor_missed_cycles_in_platform_stalls'] = missed_in_stalls(floor_gaps, stalls)
     if sniff_out.is_file():
         bus = BusRecord.from_json(json.loads(sniff_out.read_text()))
         missed, longest, gaps = missed_cycles(bus.torque_times, 1.0 / rate, wall0, wall1)
         frames, bits, span = bus.totals(wall0, wall1)
         figures['missed_cycles'] = missed
         figures['missed_cycles_in_platform_stalls'] = missed_in_stalls(gaps, stalls)
+        # the rest, for diagnosis: when (from the window's start [s]) and how long [ms]
+        figures['gaps_outside_platform_stalls'] = [
+            [round(a - wall0, 3), round((b - a) * 1e3, 2)] for a, b, n in gaps
+            if not missed_in_stalls([(a, b, n)], stalls)][:5000]
         figures['torque_frame_longest_gap_ms'] = longest * 1e3
         if span > 0:
             figures['can_frames_per_s'] = frames / span
@@ -295,7 +364,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
         # the last 0.1 s of input may still have been on its way when measuring stopped
         figures['chain_lost_samples'] = chain_lost_samples(Path(options.record), wall0,
                                                            wall1 - 0.1)
-    figures['cpu_percent'] = {n: 100.0 * (marks['cpu1'][n] - marks['cpu0'][n]) / window
+    figures['cpu_percent'] = {n: 100.0 * (marks['cpu1'][n] - marks['cpu0'][n])
+                              / marks['cpu_window']
                               for n in marks['cpu0']}
     dropped = marks['recorder'].get('dropped_total')
     if dropped is not None:
@@ -304,11 +374,12 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
 
 
 #: How the figures of several sessions at one rate combine (see measure_through_stalls).
-_SUMMED = ('window_s', 'missed_cycles', 'missed_cycles_in_platform_stalls', 'platform_stalls',
+_SUMMED = ('window_s', 'missed_cycles', 'missed_cycles_in_platform_stalls',
+           'floor_missed_cycles', 'floor_missed_cycles_in_platform_stalls', 'platform_stalls',
            'queued_stalls', 'chain_lost_samples', 'recorder_dropped')
 _WORST = ('latency_input_to_can_p99_ms', 'latency_input_to_can_max_ms', 'floor_p99_ms',
           'floor_max_ms', 'latency_p99_over_floor', 'platform_stall_max_ms',
-          'queued_stall_max_ms', 'torque_frame_longest_gap_ms')
+          'queued_stall_max_ms', 'torque_frame_longest_gap_ms', 'platform_stall_threshold_ms')
 _WEIGHTED = ('latency_input_to_can_p50_ms', 'floor_p50_ms', 'can_frames_per_s',
              'can_bus_load_pct')
 #: Sessions at one rate at most.
@@ -342,6 +413,9 @@ def combine_sessions(sessions: list[dict[str, Any]]) -> dict[str, Any]:
         if have:
             out[key] = sum(f[key] * f['window_s'] for f in have) / sum(
                 f['window_s'] for f in have)
+    out['gaps_outside_platform_stalls'] = [
+        [i, *gap] for i, f in enumerate(sessions)
+        for gap in f.get('gaps_outside_platform_stalls', [])][:5000]
     nodes = {n for f in measured for n in f.get('cpu_percent', {})}
     if total > 0:
         out['cpu_percent'] = {n: sum(f.get('cpu_percent', {}).get(n, 0.0) * f['window_s']
@@ -433,6 +507,9 @@ def print_table(result: dict[str, Any]) -> None:
             ('p99 / floor p99 [-]', 'latency_p99_over_floor'),
             ('missed cycles', 'missed_cycles'),
             ('  of them in platform stalls', 'missed_cycles_in_platform_stalls'),
+            ('floor: missed cycles', 'floor_missed_cycles'),
+            ('  of them in platform stalls', 'floor_missed_cycles_in_platform_stalls'),
+            ('platform stall threshold [ms]', 'platform_stall_threshold_ms'),
             ('platform stalls (host)', 'platform_stalls'),
             ('worst platform stall [ms]', 'platform_stall_max_ms'),
             ('probe waits behind RT load', 'queued_stalls'),
@@ -458,6 +535,9 @@ def print_table(result: dict[str, Any]) -> None:
     for key, value in result.items():
         if key.startswith(('trip_', 'offline_')):
             print(f'{key:<{width}}{_fmt(value):>14}')
+    if result.get('supervision_timeout_factor', 1.0) != 1.0:
+        print(f"supervision time-outs x {result['supervision_timeout_factor']:g} "
+              '(--timeout-factor), not as shipped')
     m = result['machine']
     print(f'machine: {m["cpu"]}, {m["cores"]} cores, Linux {m["kernel"]}, '
           f'Python {m["python"]}, load average {m["load_average_1min"]:.2f}')
@@ -465,14 +545,20 @@ def print_table(result: dict[str, Any]) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark; print the table; write ``--json``."""
+    from ..core.supervision import scaled_timeouts_profile
     rates = args.rate or [200.0, 500.0]
-    result: dict[str, Any] = {'machine': machine(), 'duration_s': args.duration, 'rates': {}}
+    result: dict[str, Any] = {'machine': machine(), 'duration_s': args.duration, 'rates': {},
+                              'supervision_timeout_factor': args.timeout_factor}
     code = 0
     with tempfile.TemporaryDirectory(prefix='wmds-bench-') as tmpdir:
         tmp = Path(tmpdir)
+        profile = args.profile
+        if args.timeout_factor != 1.0:
+            profile = str(scaled_timeouts_profile(tmp, args.timeout_factor, args.profile))
+            print(f'bench: supervision time-outs x {args.timeout_factor:g} ({profile})',
+                  flush=True)
         for rate in rates:
-            figures = measure_through_stalls(rate, args.duration, args.profile, args.verbose,
-                                             tmp)
+            figures = measure_through_stalls(rate, args.duration, profile, args.verbose, tmp)
             result['rates'][f'{rate:g}'] = figures
             if figures.get('session_exit_code'):
                 code = 1

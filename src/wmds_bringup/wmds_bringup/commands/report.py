@@ -98,7 +98,7 @@ def make_report(bag: Path, out: Path, profile: str | None = None,
                    wheel_cmd=tp.WHEEL_CMD, accel_ref=tp.ACCEL_REF, tilt=tp.TILT,
                    safety_state=tp.SAFETY_STATE, diagnostics=tp.DIAGNOSTICS, rosout='/rosout',
                    parameter_events='/parameter_events', drive_joints=tp.DRIVE_JOINTS,
-                   steer_joints=tp.STEER_JOINTS)
+                   steer_joints=tp.STEER_JOINTS, vehicle_done=tp.VEHICLE_DONE)
     result = BagReadResult()
 
     def messages() -> Any:

@@ -69,6 +69,7 @@ class Topics:
     parameter_events: str
     drive_joints: tuple[str, ...]
     steer_joints: tuple[str, ...]
+    vehicle_done: str = ''   # the input's "manoeuvre done" (see :func:`collect`)
 
 
 def _stamp_ns(msg: Any, fallback_ns: int) -> int:
@@ -110,6 +111,7 @@ class SessionData:
     latency_final: tuple[float, float, float, int] | None = None
     trip_cause: str = ''
     trip_message: str = ''
+    done_ns: int | None = None   # log time of the first "manoeuvre done" [ns]
     setup: str = ''
     counts: dict[str, int] = field(default_factory=dict)
     start_ns: int | None = None
@@ -150,7 +152,12 @@ def _joint_row(msg: Any, names: Sequence[str]) -> list[float]:
 
 
 def collect(messages: Iterable[Any], topics: Topics) -> SessionData:
-    """Collect the series of a session from :class:`~wmds_bringup.core.bag.BagMessage` s."""
+    """Collect the series of a session from :class:`~wmds_bringup.core.bag.BagMessage` s.
+
+    The trip cause is the watchdog's first TRIPPED state, except a manual trip once
+    the manoeuvre was done: that is how ``wmds run`` ends a session in order, not a
+    trip of the session.
+    """
     data = SessionData()
     joint_names = tuple(topics.drive_joints) + tuple(topics.steer_joints)
     for m in messages:
@@ -186,7 +193,10 @@ def collect(messages: Iterable[Any], topics: Topics) -> SessionData:
             data.tilt_t.append(data.time(msg, m.log_time_ns))
             data.tilt.append((msg.vector.x, msg.vector.y))
         elif t == topics.safety_state:
-            _safety_state(data, msg)
+            _safety_state(data, msg, m.log_time_ns)
+        elif t == topics.vehicle_done:
+            if getattr(msg, 'data', False) and data.done_ns is None:
+                data.done_ns = m.log_time_ns
         elif t == topics.diagnostics:
             _diagnostics(data, msg, m.log_time_ns)
         elif t == topics.rosout:
@@ -202,9 +212,16 @@ def collect(messages: Iterable[Any], topics: Topics) -> SessionData:
     return data
 
 
-def _safety_state(data: SessionData, msg: Any) -> None:
+#: The watchdog's cause when tripped on request (wmds_safety TripCause.MANUAL).
+MANUAL_TRIP = 'manual_trip'
+
+
+def _safety_state(data: SessionData, msg: Any, log_ns: int) -> None:
     for status in msg.status:
         values = {kv.key: kv.value for kv in status.values}
+        if (values.get('trip_cause') == MANUAL_TRIP and data.done_ns is not None
+                and log_ns >= data.done_ns):
+            continue  # the ordered end of a session that played to its end
         if values.get('state') == 'TRIPPED' and values.get('trip_cause') and not data.trip_cause:
             data.trip_cause = values['trip_cause']
             data.trip_message = values.get('trip_message', '')

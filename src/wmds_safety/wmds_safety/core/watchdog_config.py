@@ -113,8 +113,11 @@ def config_problems(values: Mapping[str, Any]) -> list[str]:
     The rules:
 
     - ``workspace_polygon`` is a simple polygon (:func:`polygon_problems`).
-    - ``heartbeat_timeout > 2·loop_period``: an age is sampled once per loop, so
-      a shorter time-out would trip on the loop's own granularity.
+    - ``heartbeat_timeout > heartbeat_period + 2·loop_period``: a healthy node's
+      last beat is up to ``heartbeat_period`` old, and an age is sampled once per
+      loop, so a shorter time-out would trip on the beat interval and the loop's
+      own granularity. ``heartbeat_period`` is the profile's (``/**``), the one
+      every node beats at.
     - ``relay_keepalive_period - loop_period/2 + loop_overrun +
       KEEPALIVE_TRANSPORT_MARGIN <= relay_timeout``: a keep-alive is due
       ``loop_period/2`` early, so the longest gap between two keep-alives of a
@@ -130,21 +133,23 @@ def config_problems(values: Mapping[str, Any]) -> list[str]:
     Examples
     --------
     >>> base = dict(workspace_polygon=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0], heartbeat_timeout=0.05,
-    ...             loop_period=0.01, loop_overrun=0.03, relay_keepalive_period_ms=20.0,
-    ...             relay_timeout_ms=50.0, relay_feedback_grace=0.4, relay_rearm_frames=10,
+    ...             heartbeat_period=0.02, loop_period=0.01, loop_overrun=0.03,
+    ...             relay_keepalive_period_ms=20.0, relay_timeout_ms=50.0,
+    ...             relay_feedback_grace=0.4, relay_rearm_frames=10,
     ...             relay_status_timeout=0.1, relay_driver='can_keepalive',
     ...             expected_nodes=['mca'])
     >>> config_problems(base)
     []
-    >>> config_problems({**base, 'heartbeat_timeout': 0.015})
-    ['heartbeat_timeout = 0.015 s, must be > 2·loop_period = 0.02 s']
+    >>> print(*config_problems({**base, 'heartbeat_timeout': 0.035}))
+    heartbeat_timeout = 0.035 s, must be > heartbeat_period + 2·loop_period = 0.04 s
     """
     problems = polygon_problems(values['workspace_polygon'])
     hb = values['heartbeat_timeout']
     period = values['loop_period']
-    if hb <= 2.0 * period:
-        problems.append(f'heartbeat_timeout = {hb:g} s, must be > 2·loop_period = '
-                        f'{2.0 * period:g} s')
+    oldest_healthy = values['heartbeat_period'] + 2.0 * period
+    if hb <= oldest_healthy:
+        problems.append(f'heartbeat_timeout = {hb:g} s, must be > heartbeat_period + '
+                        f'2·loop_period = {oldest_healthy:g} s')
     overrun = values['loop_overrun']
     if overrun <= period:
         problems.append(f'loop_overrun = {overrun:g} s, must be > loop_period = {period:g} s')

@@ -1,0 +1,64 @@
+"""``wmds bench`` end to end: a short run of the whole graph, the floor and the CAN reader.
+
+Not a timed assert: the figures are whatever this machine gives. The test proves
+that each figure is measured, from its own source, and that they agree with each
+other and with the profile: a lost CAN record, a floor that never ran or a
+missing key of cli.md fails it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from wmds_bringup.graph_testing import NODES, run_wmds
+from wmds_common.core.profiles import load_profile
+from wmds_common.testing import graph_env, unique_domain_id
+
+#: cli.md's ``--json`` keys of ``wmds bench``.
+CLI_KEYS = ('latency_input_to_can_p50_ms', 'latency_input_to_can_p99_ms',
+            'latency_input_to_can_max_ms', 'floor_p50_ms', 'floor_p99_ms', 'missed_cycles',
+            'can_frames_per_s', 'can_bus_load_pct', 'recorder_dropped',
+            'offline_speed_x_realtime')
+
+
+#: Supervision time-outs x this. The subject is the bench's plumbing, not the machine: the
+#: bench runs the floor and the CAN reader at the chain's priority beside the graph, and
+#: on a 2-vCPU VM whose host was busy that real-time load outgrew the CPUs; the chain's
+#: stream queues (0.5 s deep at 200 Hz) filled, and a sample 500 ms old at the bridge
+#: (cmd_timeout x 10) tripped one clean-clone run's 5 s bench. At x 20 (1 s, twice the
+#: queue; the relay module's 1000 ms bound allows no more) only a frozen process trips it.
+TIMEOUT_FACTOR = 20.0
+
+
+@pytest.mark.timeout(600)
+def test_a_short_bench_measures_every_figure_from_its_own_source(tmp_path: Path) -> None:
+    out = tmp_path / 'bench.json'
+    code, text = run_wmds(['bench', '--rate', '200', '--duration', '5', '--no-trips',
+                           '--timeout-factor', f'{TIMEOUT_FACTOR:g}', '--json', str(out)],
+                          graph_env(unique_domain_id()), timeout=540)
+    assert code == 0, text[-3000:]
+    result = json.loads(out.read_text())
+    missing = [k for k in CLI_KEYS if k not in result]
+    assert not missing, f'cli.md keys missing: {missing}\n{text[-2000:]}'
+    assert result['supervision_timeout_factor'] == TIMEOUT_FACTOR
+    figures = result['rates']['200']
+    assert 0.0 < figures['window_s'] <= 5.5
+    # the CAN reader's record: six inverters get a setpoint at least at min_rate
+    bridge = load_profile('prototype').for_node('can_bridge')
+    assert figures['can_frames_per_s'] > 0.8 * len(bridge['inverter_rx_ids']) * bridge[
+        'min_rate']
+    assert 0.0 < figures['can_bus_load_pct'] < 100.0
+    assert 0 <= figures['missed_cycles_in_platform_stalls'] <= figures['missed_cycles']
+    # the floor ran beside the graph, and its own cycle was counted
+    assert 0.0 < figures['floor_p50_ms'] <= figures['floor_p99_ms'] <= figures['floor_max_ms']
+    assert 0 <= figures['floor_missed_cycles_in_platform_stalls'] <= figures[
+        'floor_missed_cycles']
+    lat = [figures[f'latency_input_to_can_{k}_ms'] for k in ('p50', 'p99', 'max')]
+    assert 0.0 < lat[0] <= lat[1] <= lat[2]
+    assert figures['platform_stall_threshold_ms'] == pytest.approx(2.5)
+    assert set(figures['cpu_percent']) == set(NODES)
+    assert all(v > 0.0 for v in figures['cpu_percent'].values()), figures['cpu_percent']
+    assert figures['recorder_dropped'] == 0
+    assert result['offline_speed_x_realtime'] > 1.0

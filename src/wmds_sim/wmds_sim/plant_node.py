@@ -16,10 +16,10 @@ the stamps follow a step of the system clock as every other node's do; the steps
 are counted on /diagnostics (``clock_steps``, ``largest_clock_step_ms``) and one of
 50 ms or more is logged.
 
-CAN: the bus from ``can_interface``, ``can_channel``, ``can_bitrate``; a
-``can.Notifier`` thread puts the frames for the inverters and the relay module,
-with their arrival time, into a queue; each step takes the frames that arrived
-before it. The frames the devices send go out at once.
+CAN: the bus from ``can_interface``, ``can_channel``, ``can_bitrate``; each tick
+first takes the frames waiting on the bus for the inverters and the relay module
+(non-blocking, no reader thread), with their kernel arrival time; each step then
+gets the frames that arrived before it. The frames the devices send go out at once.
 
 Parameters
 ----------
@@ -42,7 +42,7 @@ Services
 
 from __future__ import annotations
 
-import queue
+import select
 import sys
 import time
 from typing import Any
@@ -75,32 +75,64 @@ SPECS: tuple[ParamSpec, ...] = (VEHICLE_SPECS + CAN_SPECS + INVERTER_SPECS + REL
 _DIAG_EVERY = 100
 
 
-class _FrameQueue(can.Listener):
-    """Notifier callback: keep the frames for the emulated devices, with their arrival time.
+class _FrameReader:
+    """Take the frames for the emulated devices off the bus, with their arrival time, unblocking.
 
-    The arrival time is the kernel's receive stamp of the frame (python-can's
-    ``timestamp``, wall clock) moved onto the monotonic clock, so that a late reader
-    thread does not make the frames look late to the emulated CAN time-outs; when a
-    stamp is missing or implausible (more than 1 s off), the time of reading.
+    Called once a tick from the timer (no reader thread: a thread woke, and took the
+    GIL, for every frame on the bus). The arrival time is the kernel's receive stamp
+    of the frame (python-can's ``timestamp``, wall clock) moved onto the monotonic
+    clock with the offset at reading, so that frames read up to a tick late do not
+    look late to the emulated CAN time-outs; when a stamp is missing or implausible
+    (more than 1 s off), the time of reading. A stamp after the time of reading (the
+    system clock stepped back between the frame's arrival and its reading) is taken
+    as the time of reading.
+
+    ``bus.recv(0)`` also answers None for a frame its filters reject while more are
+    waiting; when the bus has a file descriptor, the reader goes on while it is readable.
     """
 
-    def __init__(self, ids: set[int]) -> None:
+    def __init__(self, bus: can.BusABC, ids: set[int]) -> None:
+        self.bus = bus
         self.ids = ids
-        self.queue: queue.SimpleQueue[tuple[float, CanFrame]] = queue.SimpleQueue()
         self.malformed = 0
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in self.ids:
-            return
         try:
-            frame = CanFrame(msg.arbitration_id, b'' if msg.is_remote_frame else bytes(msg.data),
-                             is_remote=msg.is_remote_frame)
-        except ValueError:
-            self.malformed += 1
-            return
-        now = time.monotonic()
-        stamp = msg.timestamp + (now - time.time())  # the offset now: the clock may step
-        self.queue.put((stamp if abs(stamp - now) < 1.0 else now, frame))
+            fd = bus.fileno()
+        except (NotImplementedError, OSError, AttributeError):
+            fd = -1
+        self._fd = fd if isinstance(fd, int) and fd >= 0 else None
+
+    def _readable(self) -> bool:
+        if self._fd is None:
+            return False
+        try:
+            return bool(select.select((self._fd,), (), (), 0.0)[0])
+        except (OSError, ValueError):
+            return False
+
+    def take(self, into: list[tuple[float, CanFrame]]) -> None:
+        """Append every waiting frame for the devices to ``into`` as (arrival [s], frame)."""
+        recv = self.bus.recv
+        ids = self.ids
+        monotonic = time.monotonic
+        wall = time.time
+        while True:
+            msg = recv(0.0)
+            if msg is None:
+                if self._readable():
+                    continue
+                return
+            if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in ids:
+                continue
+            try:
+                frame = CanFrame(msg.arbitration_id,
+                                 b'' if msg.is_remote_frame else bytes(msg.data),
+                                 is_remote=msg.is_remote_frame)
+            except ValueError:
+                self.malformed += 1
+                continue
+            now = monotonic()
+            stamp = msg.timestamp + (now - wall())  # the offset now: the clock may step
+            into.append((stamp if -1.0 < stamp - now <= 0.0 else now, frame))
 
 
 class PlantNode(WmdsNode):
@@ -114,12 +146,11 @@ class PlantNode(WmdsNode):
         self.dt = self.sim.dt
         self._max_steps = max(1, int(round(self.params['max_catch_up'] / self.dt)))
         ids = {inv.rx_id for inv in self.cfg.inverters} | {self.cfg.relay_keepalive_id}
-        self._rx = _FrameQueue(ids)
         try:
             self.bus = open_bus(self.params)
         except can.CanInitializationError as exc:
             raise ConfigError([f'CAN bus {describe_bus(self.params)} refused: {exc}']) from exc
-        self.notifier = can.Notifier(self.bus, [self._rx], timeout=0.1)
+        self._rx = _FrameReader(self.bus, ids)
         self._pending: list[tuple[float, CanFrame]] = []
         self._odom_pub = self.create_publisher(Odometry, ODOM, STREAM_QOS)
         self._imu_pub = self.create_publisher(Imu, IMU, STREAM_QOS)
@@ -203,11 +234,7 @@ class PlantNode(WmdsNode):
             self.health.set_value('dropped_ms', self._dropped_steps)
         else:
             self.health.clear('behind')
-        while True:
-            try:
-                self._pending.append(self._rx.queue.get_nowait())
-            except queue.Empty:
-                break
+        self._rx.take(self._pending)
         offset = (self._t0_ns + self._dropped_steps * self._dt_ns) * 1e-9
         for _ in range(max(0, n)):
             t_sim = sim.t
@@ -315,11 +342,8 @@ class PlantNode(WmdsNode):
 
     # ------------------------------------------------------------------ exit
     def close(self) -> None:
-        """Stop the reader thread and close the bus."""
-        try:
-            self.notifier.stop(timeout=1.0)
-        finally:
-            self.bus.shutdown()
+        """Close the bus."""
+        self.bus.shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

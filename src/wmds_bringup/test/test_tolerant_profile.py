@@ -41,3 +41,36 @@ def test_a_factor_that_would_tighten_or_lose_supervision_is_refused(
         tmp_path: Path, factor: float) -> None:
     with pytest.raises(ValueError, match='time-out factor'):
         tolerant_profile(tmp_path, factor=factor)
+
+
+def test_every_timing_trip_cause_has_time_outs_that_the_profiles_set() -> None:
+    """A re-run needs a stall longer than the time-out behind the trip: each one exists."""
+    from wmds_bringup.core.supervision import trip_timeout, TRIP_TIMEOUTS
+    from wmds_common.stall_monitor import TIMING_TRIP_CAUSES
+    assert set(TRIP_TIMEOUTS) == set(TIMING_TRIP_CAUSES)
+    for name in ('prototype', 'full_scale_bc', 'full_scale_wc', 'mbs_study'):
+        sections = load_profile(name).sections
+        for cause, entries in TRIP_TIMEOUTS.items():
+            for section, param in entries:
+                assert param in sections[section], f'{name}: {section}.{param} ({cause})'
+            got = trip_timeout(cause, lambda s, n, p=sections: p[s].get(n))
+            assert got is not None and 0.0 < got < 2.0, (name, cause, got)
+
+
+def test_the_trip_time_out_is_the_longest_behind_the_cause_and_scales(tmp_path: Path) -> None:
+    from wmds_bringup.core.supervision import trip_timeout
+    shipped = load_profile('prototype').sections
+    scaled = load_profile(tolerant_profile(tmp_path, factor=2.0)).sections
+
+    def value(sections):
+        return lambda s, n: sections[s].get(n)
+    hb = trip_timeout('heartbeat_lost', value(shipped))
+    assert hb == pytest.approx(shipped['watchdog']['heartbeat_timeout'])
+    assert trip_timeout('heartbeat_lost', value(scaled)) == pytest.approx(2.0 * hb)
+    status = trip_timeout('missing_status', value(shipped))
+    assert status == pytest.approx(max(shipped['watchdog']['drive_status_timeout'],
+                                       shipped['watchdog']['relay_status_timeout']))
+    relay = trip_timeout('relay_driver_fault', value(shipped))
+    assert relay == pytest.approx(shipped['/**']['relay_timeout_ms'] * 1e-3)
+    for cause in ('geofence', 'manual_trip', 'over_speed', 'emergency_stop', 'nonsense'):
+        assert trip_timeout(cause, value(shipped)) is None

@@ -32,12 +32,13 @@ import subprocess
 import sys
 import threading
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 from wmds_common.background import BackgroundNode
+from wmds_common.core.profiles import load_profile
 from wmds_common.process import NodeProcess
 from wmds_common.stall_monitor import (EXPLAINS_TRIP, of_the_host, split, Stall,
                                        stall_explaining, StallMonitor, summarise,
@@ -45,6 +46,7 @@ from wmds_common.stall_monitor import (EXPLAINS_TRIP, of_the_host, split, Stall,
 import wmds_common.topics as topics
 
 from .core.session import SessionPlan
+from .core.supervision import trip_timeout
 
 __all__ = ['ExitCode', 'SafetyView', 'parse_safety_state', 'GraphProcess', 'GraphMonitor',
            'GraphRunner', 'SessionResult', 'ros2_cli', 'PLATFORM_STALL_AT_TRIP']
@@ -365,6 +367,7 @@ class GraphRunner:
         self._width = max(len(n) for n in plan.names)
         self._print_lock = threading.Lock()
         self._t0 = time.monotonic()
+        self._profile_sections: dict[str, dict[str, Any]] | None = None
 
     # -- output -------------------------------------------------------------------------
 
@@ -498,14 +501,19 @@ class GraphRunner:
         trip_time = self.result.trip_stamp
         if view.values.get('trip_cause', '') not in TIMING_TRIP_CAUSES or trip_time is None:
             return
+        cause = view.values.get('trip_cause', '')
+        timeout = trip_timeout(cause, self._session_param)
+        if timeout is None:
+            return
         time.sleep(0.1)  # the probes' lines of a stall that just ended
         stalls = monitor.stalls()
-        stall = stall_explaining(stalls, trip_time)
+        stall = stall_explaining(stalls, trip_time, min_late=timeout)
         if stall is None:
             near = [x for x in stalls if trip_time - 1.0 <= x.end <= trip_time + 0.1]
             if near:
-                self.say('stalls of this machine in the second before the trip (none '
-                         'explains it): ' + ', '.join(
+                self.say(f'stalls of this machine in the second before the trip (none '
+                         f'as long as the {timeout * 1e3:g} ms time-out of {cause}): '
+                         + ', '.join(
                              f'{"host" if of_the_host(x, stalls) else "queued"} '
                              f'{x.late * 1e3:.0f} ms '
                              f'at {x.end - trip_time:+.2f} s' for x in near))
@@ -515,9 +523,22 @@ class GraphRunner:
         when = f'{after * 1e3:.0f} ms after it ended' if after > 0 else 'while it lasted'
         self.say(f'{PLATFORM_STALL_AT_TRIP}: this machine held every process on CPU '
                  f'{stall.cpu} up for {stall.late * 1e3:.0f} ms (a SCHED_FIFO {monitor.priority} '
-                 f'probe that does nothing else woke that late); the trip came {when}. A '
+                 f'probe that does nothing else woke that late), longer than the '
+                 f'{timeout * 1e3:g} ms time-out of {cause}; the trip came {when}. A '
                  'pause of the host or the hardware, not of the graph (README.md, "When the '
                  'machine stalls")')
+
+    def _session_param(self, section: str, name: str) -> float | None:
+        """A parameter as this session runs it: the node's override, its section, '/**'."""
+        if self._profile_sections is None:
+            self._profile_sections = load_profile(self.profile).sections
+        sections = self._profile_sections
+        shared = sections.get('/**', {})
+        if section == '/**':
+            return shared.get(name)
+        if section in self.plan.names and name in self.plan.node(section).overrides:
+            return self.plan.node(section).overrides[name]
+        return sections.get(section, {}).get(name, shared.get(name))
 
     def _wait(self, condition: Callable[[], bool], timeout: float, what: str,
               progress: Callable[[], str] | None = None) -> None:

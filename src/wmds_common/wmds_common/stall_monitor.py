@@ -135,16 +135,19 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
 
     A stall of the host explains the trip when the trip came while it lasted or
     at most ``aftermath`` [s] after it ended; so does a burst, host stalls of one
-    CPU ending within :data:`BURST_WINDOW` before the trip whose lateness adds up
-    to ``min_late`` (returned as one stall: the last one's end, the sum, that CPU).
-    ``None`` when neither does.
+    CPU ending within ``min_late`` + :data:`BURST_WINDOW` before the trip whose
+    lateness adds up to ``min_late`` (returned as one stall: the last one's end,
+    the sum, that CPU). ``None`` when neither does. ``wmds run`` passes the
+    time-out that tripped as ``min_late``
+    (:func:`wmds_bringup.core.supervision.trip_timeout`).
     """
     host, _ = split(list(stalls))
     found = [s for s in host if s.late >= min_late and s.start <= trip_time <= s.end
              + aftermath]
     for cpu in {s.cpu for s in host}:
         burst = [s for s in host
-                 if s.cpu == cpu and trip_time - BURST_WINDOW <= s.end <= trip_time + 0.05]
+                 if s.cpu == cpu
+                 and trip_time - min_late - BURST_WINDOW <= s.end <= trip_time + 0.05]
         total = sum(s.late for s in burst)
         if len(burst) > 1 and total >= min_late:
             found.append(Stall(max(s.end for s in burst), total, cpu))

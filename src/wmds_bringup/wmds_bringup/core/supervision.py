@@ -13,11 +13,13 @@ shipped profile: the watchdog's tests, ``wmds bench``'s trip latencies.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import os
 from pathlib import Path
 
-__all__ = ['SUPERVISION_TIMEOUTS', 'checked_factor', 'scaled_timeouts_profile']
+__all__ = ['SUPERVISION_TIMEOUTS', 'TRIP_TIMEOUTS', 'checked_factor', 'scaled_timeouts_profile',
+           'trip_timeout']
 
 #: The profile's supervision time-outs, which a pause of the machine runs out
 #: (name → the sections that hold it). Each relation the nodes check between them
@@ -30,6 +32,65 @@ SUPERVISION_TIMEOUTS = {
     'state_timeout': ('motion_control',), 'input_max_age': ('mca',),
     'cmd_timeout': ('can_bridge',), 'reply_timeout': ('can_bridge',),
     'inverter_can_timeout_ms': ('/**',), 'relay_timeout_ms': ('/**',)}
+
+
+#: The time-outs behind each timing trip cause (wmds_safety TripCause values): a
+#: pause of the machine explains such a trip only when it lasted longer than the
+#: time-out that ran out (issue 14: a re-run after a host stall needs a stall longer
+#: than the time-out that tripped). Where one cause has several time-outs behind
+#: it (a node's ERROR on /diagnostics: whichever node's check ran out), the longest
+#: counts: a shorter pause cannot be said to have run out all of them.
+#: ``inverter_can_timeout_ms`` and ``relay_timeout_ms`` are in milliseconds.
+TRIP_TIMEOUTS: dict[str, tuple[tuple[str, str], ...]] = {
+    'heartbeat_lost': (('watchdog', 'heartbeat_timeout'),),
+    'watchdog_loop_overrun': (('watchdog', 'loop_overrun'),),
+    'stale_state': (('watchdog', 'odom_timeout'),),
+    'missing_status': (('watchdog', 'drive_status_timeout'),
+                       ('watchdog', 'relay_status_timeout')),
+    'relay_driver_fault': (('/**', 'relay_timeout_ms'),),
+    'relay_feedback_mismatch': (('watchdog', 'relay_feedback_grace'),),
+    'inverter_fault': (('/**', 'inverter_can_timeout_ms'), ('can_bridge', 'reply_timeout')),
+    'diagnostics_error': (('motion_control', 'state_timeout'), ('can_bridge', 'cmd_timeout'),
+                          ('can_bridge', 'reply_timeout'), ('mca', 'input_max_age'),
+                          ('mca', 'odom_timeout')),
+}
+
+
+def trip_timeout(cause: str, value: Callable[[str, str], float | None]) -> float | None:
+    """The time-out [s] a pause must exceed to explain a trip of ``cause``.
+
+    Parameters
+    ----------
+    cause : str
+        The watchdog's trip cause (``heartbeat_lost``, ...).
+    value : callable
+        ``value(section, name)``: the parameter as the session ran it (profile and
+        overrides), ``None`` where it is not set.
+
+    Returns
+    -------
+    float or None
+        The longest of :data:`TRIP_TIMEOUTS` ``[cause]`` [s]; ``None`` for a cause
+        that is not a timing one (a geofence or a manual trip is never the
+        machine's) or when none of its time-outs is known.
+
+    Examples
+    --------
+    >>> params = {('watchdog', 'heartbeat_timeout'): 0.1, ('/**', 'relay_timeout_ms'): 50}
+    >>> trip_timeout('heartbeat_lost', lambda s, n: params.get((s, n)))
+    0.1
+    >>> trip_timeout('relay_driver_fault', lambda s, n: params.get((s, n)))
+    0.05
+    >>> trip_timeout('geofence', lambda s, n: params.get((s, n))) is None
+    True
+    """
+    found = []
+    for section, name in TRIP_TIMEOUTS.get(cause, ()):
+        v = value(section, name)
+        if v is None:
+            continue
+        found.append(float(v) * (1e-3 if name.endswith('_ms') else 1.0))
+    return max(found, default=None)
 
 
 def checked_factor(factor: float) -> float:

@@ -77,5 +77,8 @@ def main(args: argparse.Namespace) -> int:
                 value = data[key]
                 text = f'{value:.3f}' if isinstance(value, float) else str(value)
                 print(f'  {key:<30} {text}')
-    print('demo ' + ('finished' if code == 0 else f'FAILED (exit code {code})'))
+    print('demo ' + ('finished' if code == 0 else f'FAILED (exit code {code})')
+          + ('' if attempt == 1 else
+             f' on attempt {attempt} of {DEMO_ATTEMPTS}: re-run after a pause of this '
+             'machine longer than the time-out that tripped (see above)'))
     return code

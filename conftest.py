@@ -2,6 +2,15 @@
 
 Graph tests get a ROS domain of their own and a CAN multicast group of their own,
 so that several test runs on one machine never see each other.
+
+No test leaves a process behind (:class:`wmds_common.testing.ProcessGuard`): every
+process a test, or a fixture, starts is marked in its environment; whatever is still
+running when its test (or its fixture's module) is done is stopped, SIGINT then
+SIGKILL of its process group, and that test errors at teardown with the names and
+PIDs. A reaper kills what is left if pytest itself dies.
+
+Time-outs: pytest-timeout on every test (pyproject.toml: 600 s, the signal method),
+``SLOW_TIMEOUT`` for the whole-graph tests marked ``slow`` that set none of their own.
 """
 
 from collections.abc import Iterator
@@ -12,6 +21,23 @@ import pytest
 
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+#: pytest-timeout of the tests marked ``slow`` without a timeout mark of their own [s]:
+#: a module's whole-graph session (up to three attempts when the host stalls) runs in
+#: its first test's setup.
+SLOW_TIMEOUT = 1200
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    from wmds_common.testing import ProcessGuard
+    if not config.pluginmanager.has_plugin('wmds-process-guard'):
+        config.pluginmanager.register(ProcessGuard(), 'wmds-process-guard')
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker('slow') and not item.get_closest_marker('timeout'):
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT))
 
 
 @pytest.fixture

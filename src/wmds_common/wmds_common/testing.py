@@ -7,26 +7,39 @@
   ``udp_multicast`` interface (the project routes 239.74.0.0/16 to loopback).
 - :class:`Probe`: an rclpy node in the test process, on its own context and
   executor thread, to publish, subscribe, call services and wait for conditions.
+  Its :meth:`~Probe.close` is bounded (rclpy's context shutdown once hung a
+  fixture's teardown, in ``_logging_fini``).
+- :class:`ProcessGuard`: the pytest plugin (registered by the workspace's
+  ``conftest.py``) that stops every process a test left running, errors that test
+  with the processes' names and PIDs, and kills whatever is left when pytest itself
+  dies (a reaper process). See its docstring.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+import faulthandler
 import fcntl
 import os
+from pathlib import Path
 import random
+import signal
+import subprocess
 import sys
 import tempfile
 import threading
 import time
 from typing import Any
 
+from pluggy import HookimplMarker
 from rclpy.qos import QoSProfile
 
 from .background import BackgroundNode
 from .topics import STREAM_QOS
 
-__all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe']
+__all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe', 'ProcessGuard',
+           'TestProcess', 'test_processes', 'stop_processes', 'SESSION_ENV', 'OWNER_ENV']
 
 _rng = random.Random(os.getpid() ^ time.time_ns())
 
@@ -93,10 +106,36 @@ class Probe(BackgroundNode):
         Node name.
     """
 
+    #: Seconds :meth:`close` waits for rclpy's shutdown before it leaves it behind.
+    CLOSE_TIMEOUT = 15.0
+
     def __init__(self, domain_id: int, name: str = 'test_probe') -> None:
         self._lock = threading.Lock()
         self.received: dict[str, list[Any]] = {}
+        self._closed = False
         super().__init__(name, domain_id)
+
+    def close(self, timeout: float | None = None) -> None:
+        """Destroy the node and shut its context down, waiting ``timeout`` s at most.
+
+        The shutdown runs in a daemon thread: a shutdown that hangs (seen once in
+        ``rclpy.Context.try_shutdown`` → ``_logging_fini`` in a fixture's
+        teardown, which hung the whole run) is said on stderr and left behind, and
+        the test's teardown goes on. Closing twice does nothing.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        limit = self.CLOSE_TIMEOUT if timeout is None else timeout
+        name = self.node.get_name()
+        closer = threading.Thread(target=BackgroundNode.close, args=(self,), daemon=True,
+                                  name=f'close-{name}')
+        closer.start()
+        closer.join(limit)
+        if closer.is_alive():
+            print(f'wmds testing: the probe {name!r} did not shut down in '
+                  f'{limit:g} s (rclpy context shutdown hangs); left to a daemon thread',
+                  file=sys.stderr, flush=True)
 
     def subscribe(self, topic: str, msg_type: type, qos: QoSProfile | int = STREAM_QOS
                   ) -> list[Any]:
@@ -153,3 +192,290 @@ class Probe(BackgroundNode):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# ------------------------------------------------------------------ process guard
+
+#: pytest's hook marker (pluggy's, so that importing this module needs no pytest).
+_hookimpl = HookimplMarker('pytest')
+
+#: Environment marker of every process started under a pytest run with the guard:
+#: the session tokens (comma-separated; a pytest run inside a test adds its own).
+SESSION_ENV = 'WMDS_TEST_SESSION'
+#: Environment marker: the node id of the test, module, class or session whose
+#: setup, body or teardown started the process ('' for a session-scoped fixture).
+OWNER_ENV = 'WMDS_TEST_OWNER'
+
+#: The project's executables, to name a process by (else its command's first words).
+KNOWN_NAMES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
+               'recorder', 'can_sniffer', 'wmds')
+
+
+@dataclass(frozen=True)
+class TestProcess:
+    """A live process that carries a session token in its environment."""
+
+    __test__ = False  # not a test class
+
+    pid: int
+    pgid: int
+    start: int          # start time [clock ticks after boot]: the pid is not reused
+    owner: str | None   # OWNER_ENV, None when it was not set
+    name: str
+
+    def __str__(self) -> str:
+        return f'{self.name} (pid {self.pid})'
+
+
+def _stat(pid: int) -> tuple[str, int, int] | None:
+    """(state, pgid, start time) of ``pid``, None when it is gone."""
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    fields = text.rsplit(')', 1)[1].split()
+    return fields[0], int(fields[2]), int(fields[19])
+
+
+def _name(words: list[str]) -> str:
+    for word in words[:4]:
+        base = os.path.basename(word)
+        if base in KNOWN_NAMES:
+            return base
+    if len(words) > 2 and words[1] == '-m':
+        return words[2]
+    return ' '.join(words)[:60] or '?'
+
+
+def test_processes(token: str) -> list[TestProcess]:
+    """Every live process (not a zombie, not this one) whose environment has ``token``.
+
+    The environment read is the one the process was started with
+    (``/proc/PID/environ``), which every child of a test inherits.
+    """
+    found: list[TestProcess] = []
+    me = os.getpid()
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit() or int(entry) == me:
+            continue
+        pid = int(entry)
+        try:
+            environ = Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
+            words = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        marks: dict[str, str] = {}
+        for item in environ:
+            key, _, value = item.partition(b'=')
+            if key in (SESSION_ENV.encode(), OWNER_ENV.encode()):
+                marks[key.decode()] = value.decode(errors='replace')
+        if token not in marks.get(SESSION_ENV, '').split(','):
+            continue
+        stat = _stat(pid)
+        if stat is None or stat[0] in 'ZX':
+            continue
+        found.append(TestProcess(pid, stat[1], stat[2], marks.get(OWNER_ENV),
+                                 _name([w.decode(errors='replace') for w in words if w])))
+    return found
+
+
+def _alive(process: TestProcess) -> bool:
+    stat = _stat(process.pid)
+    return stat is not None and stat[0] not in 'ZX' and stat[2] == process.start
+
+
+def _send(process: TestProcess, sig: int) -> None:
+    """``sig`` to the process, and to its group when it leads one that is not ours."""
+    if not _alive(process):
+        return
+    try:
+        if process.pgid == process.pid and process.pgid != os.getpgrp():
+            os.killpg(process.pgid, sig)
+        else:
+            os.kill(process.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _wait_gone(processes: Iterable[TestProcess], timeout: float) -> list[TestProcess]:
+    left = list(processes)
+    deadline = time.monotonic() + timeout
+    while True:
+        left = [p for p in left if _alive(p)]
+        if not left or time.monotonic() >= deadline:
+            return left
+        time.sleep(0.05)
+
+
+def stop_processes(processes: Iterable[TestProcess], grace: float = 5.0,
+                   kill_wait: float = 5.0) -> list[TestProcess]:
+    """SIGCONT and SIGINT, ``grace`` s, then SIGKILL (each to the process's group).
+
+    Returns the processes still alive ``kill_wait`` s after SIGKILL (stuck in the
+    kernel); never waits longer than ``grace + kill_wait``.
+    """
+    processes = list(processes)
+    for process in processes:
+        _send(process, signal.SIGCONT)
+        _send(process, signal.SIGINT)
+    left = _wait_gone(processes, grace)
+    for process in left:
+        _send(process, signal.SIGKILL)
+    return _wait_gone(left, kill_wait)
+
+
+def reap_after(parent: int, token: str, poll: float = 0.5) -> None:
+    """The reaper's loop: once ``parent`` is gone, SIGKILL every process with ``token``.
+
+    Runs in a process of its own (:class:`ProcessGuard` starts it), so that a
+    pytest that ends without its teardowns (killed, ``os._exit`` after a
+    time-out) leaves no node running.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    first = _stat(parent)
+    while first is not None:
+        now = _stat(parent)
+        if now is None or now[2] != first[2] or now[0] in 'ZX':
+            break
+        time.sleep(poll)
+    left = test_processes(token)
+    if left:
+        print('wmds process guard: pytest ended with these test processes running, killed: '
+              + ', '.join(map(str, left)), file=sys.stderr, flush=True)
+        for process in left:
+            _send(process, signal.SIGKILL)
+
+
+class ProcessGuard:
+    """A pytest plugin: no process started by a test outlives that test.
+
+    - Every process started during the run carries ``WMDS_TEST_SESSION`` (this
+      run's token) and ``WMDS_TEST_OWNER`` (the node id of the test, or of the
+      module/class/session whose fixture started it) in its environment: the
+      guard sets both in ``os.environ``, which children inherit.
+    - After each test's teardown, every process of this run whose owner's scope
+      is over (the test itself; a module's when its last test is done) is
+      stopped (SIGINT, ``grace`` s, SIGKILL of its process group) and the test
+      gets an error at teardown naming each process and its PID.
+    - A reaper process kills whatever is left when pytest itself ends without
+      its teardowns (SIGKILL, a hard time-out).
+    - A hard time-out (``faulthandler``, works when the main thread is stuck in C
+      holding the GIL, where pytest-timeout cannot run) dumps every thread's stack
+      and ends the run ``HARD_MARGIN`` s after the test's own pytest-timeout.
+    """
+
+    #: Seconds after a test's pytest-timeout when the hard time-out ends the run.
+    HARD_MARGIN = 120.0
+
+    def __init__(self, grace: float = 5.0) -> None:
+        self.grace = grace
+        self.token = f'{os.getpid()}-{time.time_ns()}'
+        self._reported: set[tuple[int, int]] = set()
+        self._before: set[tuple[int, int]] = set()
+        self._reaper: subprocess.Popen[bytes] | None = None
+
+    # -- session
+    def pytest_configure(self, config: Any) -> None:
+        """Start the reaper; mark this run's processes from now on."""
+        clean = {k: v for k, v in os.environ.items() if k not in (SESSION_ENV, OWNER_ENV)}
+        self._reaper = subprocess.Popen(
+            [sys.executable, '-c', 'import sys; from wmds_common.testing import reap_after; '
+             'reap_after(int(sys.argv[1]), sys.argv[2])', str(os.getpid()), self.token],
+            env=clean, stdin=subprocess.DEVNULL, start_new_session=True)
+        outer = os.environ.get(SESSION_ENV)
+        os.environ[SESSION_ENV] = f'{outer},{self.token}' if outer else self.token
+        os.environ[OWNER_ENV] = ''
+
+    def pytest_unconfigure(self, config: Any) -> None:
+        """Stop what is left (said on stderr), then the reaper."""
+        left = [p for p in test_processes(self.token) if p.pid != getattr(self._reaper, 'pid', 0)]
+        if left:
+            print('wmds process guard: processes left at the end of the run, stopped: '
+                  + ', '.join(map(str, left)), file=sys.stderr, flush=True)
+            stop_processes(left, self.grace)
+        if self._reaper is not None:
+            self._reaper.kill()
+            self._reaper.wait(10)
+
+    # -- ownership
+    def _hard_timeout(self, item: Any) -> float | None:
+        marker = item.get_closest_marker('timeout')
+        value: Any = None
+        if marker is not None:
+            value = marker.kwargs.get('timeout', marker.args[0] if marker.args else None)
+        if value is None:
+            value = getattr(item.config.option, 'timeout', None)
+            if value is None:
+                try:
+                    value = item.config.getini('timeout')
+                except ValueError:
+                    value = None
+        try:
+            seconds = float(value)
+        except (TypeError, ValueError):
+            return None
+        return seconds + self.HARD_MARGIN if seconds > 0 else None
+
+    @_hookimpl(wrapper=True)
+    def pytest_runtest_protocol(self, item: Any, nextitem: Any) -> Iterator[None]:
+        """Mark what the test starts as the test's; arm the hard time-out."""
+        self._before = {(p.pid, p.start) for p in test_processes(self.token)}
+        previous = os.environ.get(OWNER_ENV, '')
+        os.environ[OWNER_ENV] = item.nodeid
+        hard = self._hard_timeout(item)
+        if hard is not None:
+            faulthandler.dump_traceback_later(hard, exit=True)
+        try:
+            return (yield)
+        finally:
+            if hard is not None:
+                faulthandler.cancel_dump_traceback_later()
+            os.environ[OWNER_ENV] = previous
+
+    @_hookimpl(wrapper=True)
+    def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Iterator[Any]:
+        """Mark what a fixture starts as its scope's (test, module, class, session)."""
+        previous = os.environ.get(OWNER_ENV, '')
+        node = getattr(request, 'node', None)
+        os.environ[OWNER_ENV] = node.nodeid if node is not None else previous
+        try:
+            return (yield)
+        finally:
+            os.environ[OWNER_ENV] = previous
+
+    # -- the check
+    def leaks(self, item: Any, nextitem: Any) -> list[TestProcess]:
+        """Processes of this run still alive whose owner's scope ended with ``item``."""
+        active = {n.nodeid for n in nextitem.listchain()} if nextitem is not None else set()
+        found = []
+        for process in test_processes(self.token):
+            key = (process.pid, process.start)
+            if process.pid == getattr(self._reaper, 'pid', 0) or key in self._reported:
+                continue
+            if process.owner is not None and process.owner in active:
+                continue   # a fixture of a module/class/session still in use
+            if process.owner is None and key in self._before:
+                continue   # not started during this test, said nothing about its owner
+            found.append(process)
+        return found
+
+    @_hookimpl(wrapper=True, tryfirst=True)
+    def pytest_runtest_teardown(self, item: Any, nextitem: Any) -> Iterator[None]:
+        """After the teardown: stop what outlived its scope, and error the test."""
+        __tracebackhide__ = True
+        try:
+            return (yield)
+        finally:
+            leaked = self.leaks(item, nextitem)
+            if leaked:
+                self._reported.update((p.pid, p.start) for p in leaked)
+                stuck = stop_processes(leaked, self.grace)
+                text = ', '.join(f'{p} started by {p.owner or "?"}' for p in leaked)
+                message = f'processes outlived the test (stopped now): {text}'
+                if stuck:
+                    message += '; still alive after SIGKILL: ' + ', '.join(map(str, stuck))
+                raise LeakedProcessError(message)
+
+
+class LeakedProcessError(AssertionError):
+    """A test left processes running (raised at its teardown by :class:`ProcessGuard`)."""

@@ -269,12 +269,35 @@ def combined_forces(tire: TireParams, kappa: float, alpha: float, fz: float
     """
     if fz <= 0.0:
         return 0.0, 0.0
-    fx0 = pure_longitudinal(tire, kappa, fz)
-    fy0 = pure_lateral(tire, alpha, fz)
-    bxa = tire.rbx1 * math.cos(math.atan(tire.rbx2 * kappa))
-    gxa = math.cos(tire.rcx1 * math.atan(bxa * alpha))
-    byk = tire.rby1 * math.cos(math.atan(tire.rby2 * alpha))
-    gyk = math.cos(tire.rcy1 * math.atan(byk * kappa))
+    # pure_longitudinal and pure_lateral inlined, operation for operation (the plant
+    # calls this three times a step; the calls and attribute reads cost more than the math)
+    t = tire
+    atan = math.atan
+    fz0 = t.fz0
+    dfz = (fz - fz0) / fz0
+    scale = t.friction_scale
+    fx0 = 0.0
+    mux = (t.pdx1 + t.pdx2 * dfz) * scale
+    if mux > 0.0:
+        d = mux * fz
+        stiffness = fz * (t.pkx1 + t.pkx2 * dfz) * math.exp(t.pkx3 * dfz)
+        if d > 0.0 and stiffness > 0.0:
+            c = t.pcx1
+            bx = stiffness / (c * d) * kappa
+            fx0 = d * math.sin(c * atan(bx - t.pex1 * (bx - atan(bx))))
+    fy0 = 0.0
+    muy = (t.pdy1 + t.pdy2 * dfz) * scale
+    if muy > 0.0:
+        d = muy * fz
+        stiffness = t.pky1 * fz0 * math.sin(2.0 * atan(fz / (t.pky2 * fz0)))
+        if d > 0.0 and stiffness > 0.0:
+            c = t.pcy1
+            bx = stiffness / (c * d) * alpha
+            fy0 = d * math.sin(c * atan(bx - t.pey1 * (bx - atan(bx))))
+    bxa = t.rbx1 * math.cos(atan(t.rbx2 * kappa))
+    gxa = math.cos(t.rcx1 * atan(bxa * alpha))
+    byk = t.rby1 * math.cos(atan(t.rby2 * alpha))
+    gyk = math.cos(t.rcy1 * atan(byk * kappa))
     return fx0 * gxa, fy0 * gyk
 
 

@@ -1,0 +1,79 @@
+"""A fixed 4 s run of the whole pure plant, as the bridge and the watchdog drive it (tests only).
+
+Arming, enabling, the bridge's cyclic feedback requests, 200 Hz torque and
+position setpoints that vary, a CAN time-out and finally the relay dropping onto
+the pads. :func:`reference_run` returns what the run produced: every frame sent
+(as a digest and a count) and the true state every 100 ms. ``reference_golden.json``
+holds this from the plant's code before its steps were made cheaper
+(``python sim_reference.py`` writes it again).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from sim_helpers import keepalive, profile_config
+from wmds_sim.core.simulation import Simulation
+from wmds_sim.core.types import CanFrame
+
+GOLDEN = Path(__file__).with_name('reference_golden.json')
+RX_DRIVE = (0x201, 0x202, 0x203)
+RX_STEER = (0x211, 0x212, 0x213)
+ENABLE = [bytes.fromhex(h) for h in ('51 04 00', '8e 00 00', 'd0 32 00', '51 00 00')]
+#: The bridge's cyclic feedback (wmds_drive_can.core.drive.DEFAULT_FEEDBACK), [REGID, ms].
+FEEDBACK = ((0x30, 20), (0x6D, 20), (0xA0, 20), (0x20, 100), (0x40, 20), (0x8F, 20),
+            (0xEB, 100), (0x49, 200))
+STEPS = 4000
+
+
+def _state(sim: Simulation) -> list[float]:
+    d = sim.dyn
+    return [d.x, d.y, d.psi, d.vx, d.vy, d.r, d.ax, d.ay, *d.steer, *d.steer_rate, *d.omega,
+            *d.wheel_angle, *d.drive_torque, *d.steer_torque, *d.fx, *d.fy, *d.fz,
+            d.energy.electrical, d.energy.tire_loss, d.energy.pad_loss]
+
+
+def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any]:
+    """Run the scenario; return the frames' digest and count and the sampled states."""
+    sim = Simulation(profile_config(profile, **overrides))
+    digest = hashlib.sha256()
+    count = 0
+    states = []
+    counter = 0
+    for k in range(STEPS):
+        frames: list[CanFrame] = []
+        if k % 20 == 0 and k < 3500:  # keep-alives stop at 3.5 s: the relay drops
+            counter += 1
+            frames.append(keepalive(counter))
+        if k == 300:
+            frames += [CanFrame(rx, data) for rx in RX_DRIVE + RX_STEER for data in ENABLE]
+            frames += [CanFrame(rx, bytes([0x3D, reg, ms])) for rx in RX_DRIVE + RX_STEER
+                       for reg, ms in FEEDBACK]
+        if k > 300 and k % 5 == 0 and not 2000 <= k < 2100:  # 100 ms gap: the time-out
+            t = k * 1e-3
+            torque = int(9000 * math.sin(2.1 * t) + 3000)
+            counts = int(40000 * math.sin(1.3 * t) + 20000 * math.sin(4.7 * t))
+            frames += [CanFrame(rx, b'\x90' + (torque + 500 * i).to_bytes(2, 'little',
+                                                                          signed=True))
+                       for i, rx in enumerate(RX_DRIVE)]
+            frames += [CanFrame(rx, b'\x6e' + (counts - 3000 * i).to_bytes(4, 'little',
+                                                                           signed=True))
+                       for i, rx in enumerate(RX_STEER)]
+        if k == 2300:  # clear the time-out and enable again
+            frames += [CanFrame(rx, data) for rx in RX_DRIVE + RX_STEER for data in ENABLE]
+        for f in sim.step(frames):
+            digest.update(f.arbitration_id.to_bytes(2, 'little') + bytes([len(f.data)]) + f.data)
+            count += 1
+        if sim.steps % 100 == 0:
+            states.append(_state(sim))
+    return {'frames_sha256': digest.hexdigest(), 'frames': count, 'states': states}
+
+
+if __name__ == '__main__':
+    GOLDEN.write_text(json.dumps({'prototype': reference_run('prototype'),
+                                  'mbs_study': reference_run('mbs_study')}) + '\n')
+    print(f'wrote {GOLDEN}')

@@ -12,8 +12,11 @@ Subscriptions
 
 Publications
 ------------
-/drive/joint_states : sensor_msgs/JointState, the six joints as measured
-/drive/status : diagnostic_msgs/DiagnosticArray, one status per inverter
+/drive/joint_states : sensor_msgs/JointState, the six joints as measured, at most
+    ``joint_state_rate`` (every other cycle at 200 Hz)
+/drive/status : diagnostic_msgs/DiagnosticArray, one status per inverter, at
+    ``status_rate`` and at once when a level, an enabled flag or the error or
+    warning bits of an inverter change (:func:`~wmds_drive_can.core.drive.status_key`)
 /diagnostics, /wmds/heartbeat : the node's health (wmds_common.node.Health)
 """
 
@@ -57,19 +60,27 @@ from .core.drive import (
     LEVEL_ERROR,
     parse_wheel_cmd,
     Phase,
+    status_key,
 )
 from .core.inverter_config import INVERTER_SPECS
 from .core.latency import LatencyStats
 
 NODE_NAME = 'can_bridge'
 
+#: Smallest interval between two /drive/status sent on a change [s]: a flag that
+#: flickers every reply (50 Hz per inverter) is not published at 300 Hz.
+STATUS_MIN_INTERVAL = 0.02
+
 
 class CanBridgeNode(WmdsNode):
     """The bridge between /motion_control/wheel_cmd and the six inverters.
 
-    Working loop: the ``min_rate`` timer (start-up writes, enable/disable
-    sequence, repeated setpoints, heartbeat); every wheel_cmd also sends the six
-    setpoints at once. CAN I/O runs in the link's threads (:class:`CanLink`).
+    Working loop (:meth:`_cycle`: start-up writes, enable/disable sequence,
+    setpoints, /drive/joint_states, /drive/status, heartbeat): run by every
+    wheel_cmd, which sends the six setpoints at once, and by the gap timer, which
+    fires only when no wheel_cmd came for ``1/min_rate`` (each wheel_cmd restarts
+    it): the setpoints go out at least at ``min_rate`` with one wake-up per
+    cycle. CAN I/O runs in the link's threads (:class:`CanLink`).
     """
 
     def __init__(self) -> None:
@@ -102,11 +113,16 @@ class CanBridgeNode(WmdsNode):
         self._status_pub = self.create_publisher(DiagnosticArray, DRIVE_STATUS, 10)
         self.create_subscription(JointState, WHEEL_CMD, self._on_wheel_cmd, STREAM_QOS)
         self.create_subscription(Bool, SAFETY_STOP, self._on_stop, LATCHED_QOS)
-        self.create_timer(1.0 / self.params['min_rate'], self._tick)
-        self.create_timer(1.0 / self.params['status_rate'], self._publish_status)
-        self.create_timer(1.0 / self.params['joint_state_rate'], self._publish_joints)
         self._joint_msg = JointState(name=list(WHEEL_JOINTS))
         self._joint_msg.header.frame_id = FRAME_BASE
+        self._joint_interval = 0.9 / self.params['joint_state_rate']
+        self._last_joints = -math.inf
+        self._status_period = 1.0 / self.params['status_rate']
+        self._next_status = -math.inf
+        self._last_status = -math.inf
+        self._status_key: tuple | None = None
+        self._gaps = 0
+        self._gap_timer = self.create_timer(1.0 / self.params['min_rate'], self._on_gap)
 
     # -- helpers -------------------------------------------------------------------------
 
@@ -165,21 +181,33 @@ class CanBridgeNode(WmdsNode):
             self.health.fault('cmd_stale', f'wheel_cmd stamp older than cmd_timeout '
                                            f'{self.params["cmd_timeout"] * 1e3:g} ms on '
                                            f'arrival: zero torque')
-        if self.controller.sends_on_command:
-            self.link.send(self.controller.setpoints(t, self._snapshot()), stamp)
-        self.health.beat()
+        self._cycle(t, stamp)
 
-    def _tick(self) -> None:
-        """The working loop at min_rate."""
-        t = time.monotonic()
+    def _on_gap(self) -> None:
+        """No wheel_cmd for 1/min_rate: the cycle repeats the last setpoints."""
+        self._gaps += 1
+        self._cycle(time.monotonic(), None)
+
+    def _cycle(self, t: float, stamp: float | None) -> None:
+        """The working loop, on a wheel_cmd (its stamp given) or in a gap (None)."""
+        c = self.controller
         feedback = self._snapshot()
-        frames = self.controller.tick(t, self._stop, feedback)
+        if stamp is not None:
+            if c.sends_on_command:
+                self.link.send(c.setpoints(t, feedback), stamp)
+            self._gap_timer.reset()   # the next gap cycle 1/min_rate after this one
+        frames = c.tick(t, self._stop, feedback)
         self.link.send(frames)
-        if self.controller.repeat_due(t) and (not frames
-                                              or self.controller.phase == Phase.ENABLED):
-            self.link.send(self.controller.setpoints(t, feedback))
+        if c.repeat_due(t) and (not frames or c.phase == Phase.ENABLED):
+            self.link.send(c.setpoints(t, feedback))
         self._check_command(t)
         self._log_events()
+        if t - self._last_joints >= self._joint_interval:
+            self._publish_joints(t, feedback)
+        key = status_key(feedback, c, t)
+        if t >= self._next_status or (key != self._status_key
+                                      and t - self._last_status >= STATUS_MIN_INTERVAL):
+            self._publish_status(t, feedback, key)
         self.health.beat()
 
     def _check_command(self, t: float) -> None:
@@ -195,9 +223,10 @@ class CanBridgeNode(WmdsNode):
                                            f'{self.params["cmd_timeout"] * 1e3:g} ms, '
                                            f'zero torque')
 
-    def _publish_status(self) -> None:
-        t = time.monotonic()
-        feedback = self._snapshot()
+    def _publish_status(self, t: float, feedback: list, key: tuple) -> None:
+        self._status_key = key
+        self._last_status = t
+        self._next_status = t + self._status_period
         verdicts = assess(feedback, self.controller, t)
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -259,6 +288,7 @@ class CanBridgeNode(WmdsNode):
         h.set_value('wheel_cmds', self._cmds)
         h.set_value('wheel_cmds_refused', self._bad_cmds)
         h.set_value('wheel_cmds_stale', self._stale_cmds)
+        h.set_value('gap_cycles', self._gaps)
         bad = counts[FrameKind.MALFORMED] + counts[FrameKind.UNKNOWN_REGISTER]
         if bad and problem:
             self.health.warn('frames', f'{bad} malformed or unknown frames ignored '
@@ -267,8 +297,8 @@ class CanBridgeNode(WmdsNode):
             self.health.clear('frames')
         self.health.clear('bad_cmd')   # stays reported for the hold time after the last one
 
-    def _publish_joints(self) -> None:
-        positions, velocities, efforts = joint_state(self._snapshot(), self.cfg)
+    def _publish_joints(self, t: float, feedback: list) -> None:
+        positions, velocities, efforts = joint_state(feedback, self.cfg)
         if any(p is None for p in positions) or any(v is None for v in velocities):
             return
         msg = self._joint_msg
@@ -277,6 +307,7 @@ class CanBridgeNode(WmdsNode):
         msg.velocity = [float(v) for v in velocities]  # type: ignore[arg-type]
         msg.effort = [0.0 if e is None else float(e) for e in efforts]
         self._joint_pub.publish(msg)
+        self._last_joints = t
 
     # -- shutdown ------------------------------------------------------------------------
 

@@ -31,7 +31,7 @@ from .inverter_config import InverterConfig
 __all__ = [
     'BRIDGE_SPECS', 'BridgeConfig', 'bridge_problems', 'Frame', 'Phase', 'EnableStep',
     'WheelCommand', 'BadCommandError', 'parse_wheel_cmd', 'Feedback', 'FrameKind',
-    'FeedbackStore', 'DriveController', 'InverterHealth', 'assess', 'joint_state',
+    'FeedbackStore', 'DriveController', 'InverterHealth', 'assess', 'status_key', 'joint_state',
     'steer_torque', 'LEVEL_OK', 'LEVEL_WARN', 'LEVEL_ERROR',
 ]
 
@@ -99,8 +99,11 @@ BRIDGE_SPECS: tuple[ParamSpec, ...] = (
               'steer angle at position count 0 of each steer axis [rad]',
               default=[0.0, 0.0, 0.0], lower=-10.0, upper=10.0, min_length=3, unit='rad',
               read_only=True),
-    ParamSpec('status_rate', 'float', 'rate of /drive/status and the latency figures [Hz]',
-              default=20.0, lower=1.0, upper=200.0, unit='Hz', read_only=True),
+    ParamSpec('status_rate', 'float',
+              'rate of the regular /drive/status and the latency figures (a change of a '
+              "level, enabled flag, error or warning bits is sent at once); the watchdog's "
+              'drive_status_timeout should be at least 3 periods [Hz]',
+              default=10.0, lower=1.0, upper=200.0, unit='Hz', read_only=True),
     ParamSpec('joint_state_rate', 'float', 'rate of /drive/joint_states [Hz]',
               default=100.0, lower=1.0, upper=1000.0, unit='Hz', read_only=True),
     ParamSpec('latency_window', 'int', 'commands in the latency percentile window [-]',
@@ -872,6 +875,36 @@ def assess(feedback: Sequence[Feedback], controller: DriveController, t: float
             level, message = LEVEL_OK, controller.phase.value
         out.append(InverterHealth(level, message, values))
     return out
+
+
+def status_key(feedback: Sequence[Feedback], controller: DriveController, t: float
+               ) -> tuple[Any, ...]:
+    """What a reader of /drive/status acts on, without building the statuses.
+
+    The value changes whenever the level of an inverter in :func:`assess` could
+    change, or its enabled flag (0x40 bit 0) or its error or warning bits (0x8F):
+    the phase, and per inverter whether it replied (and the grace time is over),
+    is silent past ``reply_timeout``, its raw 0x8F, its enabled flag, and whether
+    it reports disabled while the bridge has enabled it. Cheap enough for every
+    cycle: the node publishes /drive/status at once when it changes.
+    """
+    cfg = controller.cfg
+    grace_over = t - controller.t_start > cfg['startup_grace']
+    reply_timeout = cfg['reply_timeout']
+    confirm = (controller.phase == Phase.ENABLED
+               and t - controller.t_enabled > cfg['enable_confirm_timeout'])
+    key: list[Any] = [controller.phase]
+    for fb in feedback:
+        values = fb.values
+        enabled = bool(values.get(Reg.STATUS, 0) & StatusFlag.ENABLED)
+        if math.isfinite(fb.last_reply):
+            heard = 'silent' if t - fb.last_reply > reply_timeout else 'replying'
+        else:
+            heard = 'never (grace over)' if grace_over else 'never'
+        disabled = (confirm and not enabled
+                    and fb.stamps.get(Reg.STATUS, -math.inf) > controller.t_enabled)
+        key.append((heard, values.get(Reg.ERRORS, 0), enabled, disabled))
+    return tuple(key)
 
 
 def joint_state(feedback: Sequence[Feedback], cfg: BridgeConfig

@@ -58,9 +58,7 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str,
             os.kill(pid, signal.SIGKILL)
             return session.wait(180), session.output()
         finally:
-            if session.proc.poll() is None:
-                session.proc.send_signal(signal.SIGINT)
-                session.wait(120)
+            session.stop()   # the runner and every node it started, bounded
     code, output = rerun_after_platform_stalls(attempt, lambda r: r[1])
     assert code == 3, output
     assert f'node crashed: {victim} (exit code -9)' in output, output
@@ -85,8 +83,7 @@ def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
                 session.proc.send_signal(signal.SIGINT)
             return session.wait(180), bag, session.lines
         finally:
-            if session.proc.poll() is None:
-                os.killpg(session.proc.pid, signal.SIGKILL)
+            session.stop()   # the runner and every node it started, bounded
     code, bag, lines = rerun_after_platform_stalls(attempt, lambda r: '\n'.join(r[2]))
     output = '\n'.join(lines)
     assert code == 130, output

@@ -18,6 +18,13 @@ latencies with the shipped profile).
 which ``wmds run`` traced to a stall of the whole machine
 (``PLATFORM_STALL_AT_TRIP``, :mod:`wmds_common.stall_monitor`). Any other trip,
 or a trip with no such stall, fails the test at once.
+
+A :class:`Session` is stopped whatever happens (:meth:`Session.stop`, also on
+leaving a ``with`` block and when :func:`run_wmds` times out): SIGINT to the runner,
+which stops its nodes in order, then after a bounded wait SIGKILL of the runner's
+group and of every process it started (found by the environment marker
+``WMDS_RUN_ID`` each session's processes inherit, so that a node in a session of
+its own, or one whose runner is already dead, is found too).
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ import sys
 import threading
 import time
 from typing import Any, TypeVar
+import uuid
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +56,12 @@ __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'ser
 #: Time-out factor of the whole-graph tests: 50 ms become 500 ms. x5 was not enough:
 #: once the watchdog's own loop came 160 ms late (> 150 ms) in a CI run.
 TEST_TIMEOUT_FACTOR = 10.0
+
+#: Environment marker of one session's processes (the runner and every node it starts).
+RUN_ID_ENV = 'WMDS_RUN_ID'
+
+#: Seconds the runner gets for its ordered stop after SIGINT (:meth:`Session.stop`).
+STOP_GRACE = 30.0
 
 #: Sessions of one test at most, when the machine stalls (see the module's docstring).
 SESSION_ATTEMPTS = 3
@@ -81,6 +95,7 @@ class Session:
     proc: subprocess.Popen[str]
     lines: list[str] = field(default_factory=list)
     _reader: threading.Thread | None = None
+    run_id: str = ''
 
     def _read(self) -> None:
         assert self.proc.stdout is not None
@@ -104,16 +119,67 @@ class Session:
         return False
 
     def wait(self, timeout: float) -> int:
-        """Wait for the end; SIGKILL the group after ``timeout`` (and fail loudly)."""
+        """Wait for the end; :meth:`stop` everything after ``timeout`` (and raise)."""
         try:
             code = self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(10)
+            self.stop(grace=10.0)
             raise
         if self._reader is not None:
             self._reader.join(5.0)
+        self._stop_left()
         return code
+
+    def _group(self, sig: int) -> None:
+        try:
+            os.killpg(self.proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def _stop_left(self) -> list[str]:
+        """SIGINT then SIGKILL to every process of this session still alive; their names."""
+        from wmds_common.testing import processes_with, stop_processes
+        if not self.run_id:
+            return []
+        left = processes_with(RUN_ID_ENV, self.run_id)
+        if left:
+            stuck = stop_processes(left, grace=5.0)
+            said = ', '.join(map(str, left))
+            if stuck:
+                said += f'; still alive after SIGKILL: {", ".join(map(str, stuck))}'
+            print(f'wmds run session: stopped what its runner left: {said}', file=sys.stderr,
+                  flush=True)
+        return [str(p) for p in left]
+
+    def stop(self, grace: float = STOP_GRACE) -> int | None:
+        """Stop the runner and every node it started, whatever state they are in.
+
+        SIGINT to the runner's group (the runner stops its nodes in order), ``grace``
+        s, SIGKILL of the group, then SIGINT/SIGKILL to each process of this session
+        still alive. Bounded: at most ``grace`` + 10 s + 10 s. Returns the runner's
+        exit code (None if it outlived SIGKILL).
+        """
+        if self.proc.poll() is None:
+            self._group(signal.SIGCONT)
+            self._group(signal.SIGINT)
+            try:
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                self._group(signal.SIGKILL)
+                try:
+                    self.proc.wait(10.0)
+                except subprocess.TimeoutExpired:
+                    pass
+        self._stop_left()
+        if self._reader is not None:
+            self._reader.join(2.0)
+        return self.proc.poll()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
 
     def children(self) -> dict[str, int]:
         """Node name → pid of the node processes started by this ``wmds run``.
@@ -150,11 +216,16 @@ class Session:
 
 def start_wmds(args: Sequence[str], env: Mapping[str, str], cwd: str | None = None
                ) -> Session:
-    """Start ``wmds ARGS`` in its own process group, collecting its output."""
-    proc = subprocess.Popen(wmds_command(*args), env=dict(env), cwd=cwd, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    """Start ``wmds ARGS`` in its own process group, collecting its output.
+
+    The caller owns the session: :meth:`Session.wait` or :meth:`Session.stop` (or a
+    ``with`` block) ends it and every node it started.
+    """
+    run_id = uuid.uuid4().hex
+    proc = subprocess.Popen(wmds_command(*args), env={**env, RUN_ID_ENV: run_id}, cwd=cwd,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, start_new_session=True, bufsize=1)
-    session = Session(proc)
+    session = Session(proc, run_id=run_id)
     session._reader = threading.Thread(target=session._read, daemon=True,
                                        name='wmds-run-output')
     session._reader.start()
@@ -164,8 +235,8 @@ def start_wmds(args: Sequence[str], env: Mapping[str, str], cwd: str | None = No
 def run_wmds(args: Sequence[str], env: Mapping[str, str], timeout: float = 600.0,
              cwd: str | None = None) -> tuple[int, str]:
     """Run ``wmds ARGS`` to its end; return (exit code, output)."""
-    session = start_wmds(args, env, cwd)
-    code = session.wait(timeout)
+    with start_wmds(args, env, cwd) as session:
+        code = session.wait(timeout)
     return code, session.output()
 
 

@@ -176,8 +176,12 @@ class NodeProcess:
         if self.alive():
             os.kill(self.pid, sig)
 
-    def stop(self, timeout: float = 10.0, sig: int = _SIGINT) -> int:
-        """Ask the process to stop with SIGINT, kill it after ``timeout``; return its code."""
+    def stop(self, timeout: float = 10.0, sig: int = _SIGINT) -> int | None:
+        """Ask the process to stop with SIGINT, kill it after ``timeout``; return its code.
+
+        The kill goes to the process's group. Bounded: ``timeout`` + 5 s at most; a
+        process that outlives SIGKILL gives None.
+        """
         if self.proc is None:
             return 0
         if self.proc.poll() is None:
@@ -189,8 +193,14 @@ class NodeProcess:
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5.0)
+                try:   # its group (its own session): what it started goes too
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                try:
+                    self.proc.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    pass   # stuck in the kernel: the test's process guard names it
         if self._reader is not None:
             self._reader.join(2.0)
         return self.proc.returncode

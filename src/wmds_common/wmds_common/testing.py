@@ -39,7 +39,8 @@ from .background import BackgroundNode
 from .topics import STREAM_QOS
 
 __all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe', 'ProcessGuard',
-           'TestProcess', 'test_processes', 'stop_processes', 'SESSION_ENV', 'OWNER_ENV']
+           'TestProcess', 'processes_with', 'session_processes', 'stop_processes',
+           'SESSION_ENV', 'OWNER_ENV']
 
 _rng = random.Random(os.getpid() ^ time.time_ns())
 
@@ -247,14 +248,16 @@ def _name(words: list[str]) -> str:
     return ' '.join(words)[:60] or '?'
 
 
-def test_processes(token: str) -> list[TestProcess]:
-    """Every live process (not a zombie, not this one) whose environment has ``token``.
+def processes_with(key: str, value: str) -> list[TestProcess]:
+    """Every live process (not a zombie, not this one) started with ``key`` holding ``value``.
 
-    The environment read is the one the process was started with
-    (``/proc/PID/environ``), which every child of a test inherits.
+    ``key`` holds a comma-separated list; ``value`` is one of its items. The
+    environment read is the one the process was started with
+    (``/proc/PID/environ``), which every child inherits.
     """
     found: list[TestProcess] = []
     me = os.getpid()
+    wanted = key.encode()
     for entry in os.listdir('/proc'):
         if not entry.isdigit() or int(entry) == me:
             continue
@@ -264,19 +267,24 @@ def test_processes(token: str) -> list[TestProcess]:
             words = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
         except OSError:
             continue
-        marks: dict[str, str] = {}
+        marks: dict[bytes, str] = {}
         for item in environ:
-            key, _, value = item.partition(b'=')
-            if key in (SESSION_ENV.encode(), OWNER_ENV.encode()):
-                marks[key.decode()] = value.decode(errors='replace')
-        if token not in marks.get(SESSION_ENV, '').split(','):
+            name, _, text = item.partition(b'=')
+            if name in (wanted, OWNER_ENV.encode()):
+                marks[name] = text.decode(errors='replace')
+        if value not in marks.get(wanted, '').split(','):
             continue
         stat = _stat(pid)
         if stat is None or stat[0] in 'ZX':
             continue
-        found.append(TestProcess(pid, stat[1], stat[2], marks.get(OWNER_ENV),
+        found.append(TestProcess(pid, stat[1], stat[2], marks.get(OWNER_ENV.encode()),
                                  _name([w.decode(errors='replace') for w in words if w])))
     return found
+
+
+def session_processes(token: str) -> list[TestProcess]:
+    """Every live process of the pytest run ``token`` (:data:`SESSION_ENV`)."""
+    return processes_with(SESSION_ENV, token)
 
 
 def _alive(process: TestProcess) -> bool:
@@ -338,7 +346,7 @@ def reap_after(parent: int, token: str, poll: float = 0.5) -> None:
         if now is None or now[2] != first[2] or now[0] in 'ZX':
             break
         time.sleep(poll)
-    left = test_processes(token)
+    left = session_processes(token)
     if left:
         print('wmds process guard: pytest ended with these test processes running, killed: '
               + ', '.join(map(str, left)), file=sys.stderr, flush=True)
@@ -388,7 +396,8 @@ class ProcessGuard:
 
     def pytest_unconfigure(self, config: Any) -> None:
         """Stop what is left (said on stderr), then the reaper."""
-        left = [p for p in test_processes(self.token) if p.pid != getattr(self._reaper, 'pid', 0)]
+        reaper = getattr(self._reaper, 'pid', 0)
+        left = [p for p in session_processes(self.token) if p.pid != reaper]
         if left:
             print('wmds process guard: processes left at the end of the run, stopped: '
                   + ', '.join(map(str, left)), file=sys.stderr, flush=True)
@@ -419,7 +428,7 @@ class ProcessGuard:
     @_hookimpl(wrapper=True)
     def pytest_runtest_protocol(self, item: Any, nextitem: Any) -> Iterator[None]:
         """Mark what the test starts as the test's; arm the hard time-out."""
-        self._before = {(p.pid, p.start) for p in test_processes(self.token)}
+        self._before = {(p.pid, p.start) for p in session_processes(self.token)}
         previous = os.environ.get(OWNER_ENV, '')
         os.environ[OWNER_ENV] = item.nodeid
         hard = self._hard_timeout(item)
@@ -448,7 +457,7 @@ class ProcessGuard:
         """Processes of this run still alive whose owner's scope ended with ``item``."""
         active = {n.nodeid for n in nextitem.listchain()} if nextitem is not None else set()
         found = []
-        for process in test_processes(self.token):
+        for process in session_processes(self.token):
             key = (process.pid, process.start)
             if process.pid == getattr(self._reaper, 'pid', 0) or key in self._reported:
                 continue

@@ -10,6 +10,7 @@ holds this from the plant's code before its steps were made cheaper
 
 from __future__ import annotations
 
+from dataclasses import astuple
 import hashlib
 import json
 import math
@@ -34,7 +35,10 @@ def _state(sim: Simulation) -> list[float]:
     d = sim.dyn
     return [d.x, d.y, d.psi, d.vx, d.vy, d.r, d.ax, d.ay, *d.steer, *d.steer_rate, *d.omega,
             *d.wheel_angle, *d.drive_torque, *d.steer_torque, *d.fx, *d.fy, *d.fz,
-            d.energy.electrical, d.energy.tire_loss, d.energy.pad_loss]
+            *d.kappa, *d.alpha, *d.xi_x, *d.xi_y, d.wheel_lift_steps, *astuple(d.energy),
+            *(float(inv.error_word) for inv in sim.inverters),
+            *(float(inv.enabled) for inv in sim.inverters), float(sim.relay.closed),
+            float(sim.brake.state.on_pads)]
 
 
 def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any]:

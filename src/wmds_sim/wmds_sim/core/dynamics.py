@@ -379,8 +379,22 @@ class BaseDynamics:
         lag = self._lag
         tmax, smax = veh.wheel_torque_max, veh.steer_torque_max
         en = self.energy
+        cos, sin, exp = math.cos, math.sin, math.exp
+        sigma_x, sigma_y = tire.sigma_x, tire.sigma_y
+        tau_x, tau_y = tire.tau_x, tire.tau_y
+        f_roll = tire.rolling_resistance
+        k = dt / veh.steer_inertia
+        damping = p.steer_damping
+        steer_den = 1.0 + k * damping
+        mg3, transfer = self._mg3, self._transfer
+        pos = self._pos
+        drive_torque, steer_torque = self.drive_torque, self.steer_torque
+        omega, steer, steer_rate = self.omega, self.steer, self.steer_rate
+        xi_xs, xi_ys = self.xi_x, self.xi_y
+        fzs, fxs, fys = self.fz, self.fx, self.fy
+        ax_prev, ay_prev = self.ax, self.ay
 
-        c, s = math.cos(self.psi), math.sin(self.psi)
+        c, s = cos(self.psi), sin(self.psi)
         u = c * self.vx + s * self.vy
         v = -s * self.vx + c * self.vy
         r = self.r
@@ -390,40 +404,57 @@ class BaseDynamics:
         p_mech = 0.0
         for i in range(3):
             cmd = max(-tmax, min(tmax, float(drive_cmd[i])))
-            torque = self.drive_torque[i] + lag * (cmd - self.drive_torque[i])
-            self.drive_torque[i] = torque
-            w0 = self.omega[i]
+            torque = drive_torque[i] + lag * (cmd - drive_torque[i])
+            drive_torque[i] = torque
+            w0 = omega[i]
             if on_pads:
-                self.fz[i] = self.fx[i] = self.fy[i] = 0.0
-                self.xi_x[i] = self.xi_y[i] = 0.0
+                fzs[i] = fxs[i] = fys[i] = 0.0
+                xi_xs[i] = xi_ys[i] = 0.0
                 self.kappa[i] = self.alpha[i] = 0.0
                 w1 = w0 + dt * torque / J
                 m_rr = 0.0
                 tire_fx = 0.0
             else:
-                px, py = self._pos[i]
-                fz = self._mg3 - self._transfer * (self.ax * px + self.ay * py)
+                px, py = pos[i]
+                fz = mg3 - transfer * (ax_prev * px + ay_prev * py)
                 if fz < 0.0:
                     fz = 0.0
                     self.wheel_lift_steps += 1
-                self.fz[i] = fz
-                cd, sd = math.cos(self.steer[i]), math.sin(self.steer[i])
+                fzs[i] = fz
+                d = steer[i]
+                cd, sd = cos(d), sin(d)
                 vwx = u - r * py
                 vwy = v + r * px
                 vlong = cd * vwx + sd * vwy
                 vlat = -sd * vwx + cd * vwy
                 vsx = w0 * rw - vlong
-                xi_x0, xi_y0 = self.xi_x[i], self.xi_y[i]
+                xi_x0, xi_y0 = xi_xs[i], xi_ys[i]
                 ax_ = abs(vlong)
-                xi_x = _relax(xi_x0, vsx, max(ax_, abs(vsx)) / tire.sigma_x, dt)
-                xi_y = _relax(xi_y0, -vlat, max(ax_, abs(vlat)) / tire.sigma_y, dt)
-                self.xi_x[i], self.xi_y[i] = xi_x, xi_y
-                kappa = (xi_x + tire.tau_x * (xi_x - xi_x0) / dt) / tire.sigma_x
-                alpha = math.atan((xi_y + tire.tau_y * (xi_y - xi_y0) / dt) / tire.sigma_y)
+                # _relax inlined (the exact step of the relaxation equations)
+                avsx = abs(vsx)
+                rate = (ax_ if ax_ > avsx else avsx) / sigma_x
+                a = rate * dt
+                if a < 1e-9:
+                    xi_x = xi_x0 + vsx * dt
+                else:
+                    e = exp(-a)
+                    xi_x = xi_x0 * e + vsx * (1.0 - e) / rate
+                nvlat = -vlat
+                avlat = abs(vlat)
+                rate = (ax_ if ax_ > avlat else avlat) / sigma_y
+                a = rate * dt
+                if a < 1e-9:
+                    xi_y = xi_y0 + nvlat * dt
+                else:
+                    e = exp(-a)
+                    xi_y = xi_y0 * e + nvlat * (1.0 - e) / rate
+                xi_xs[i], xi_ys[i] = xi_x, xi_y
+                kappa = (xi_x + tau_x * (xi_x - xi_x0) / dt) / sigma_x
+                alpha = math.atan((xi_y + tau_y * (xi_y - xi_y0) / dt) / sigma_y)
                 self.kappa[i], self.alpha[i] = kappa, alpha
                 fx, fy = combined_forces(tire, kappa, alpha, fz)
-                self.fx[i], self.fy[i] = fx, fy
-                m_rr = tire.rolling_resistance * fz * rw * math.tanh(w0 * rw / 0.02)
+                fxs[i], fys[i] = fx, fy
+                m_rr = f_roll * fz * rw * math.tanh(w0 * rw / 0.02)
                 tire_fx = fx
                 w1 = w0 + dt * (torque - fx * rw - m_rr) / J
                 fxb = cd * fx - sd * fy
@@ -431,7 +462,7 @@ class BaseDynamics:
                 fbx += fxb
                 fby += fyb
                 mz += px * fyb - py * fxb
-            self.omega[i] = w1
+            omega[i] = w1
             self.wheel_angle[i] += dt * w1
             w_mid = 0.5 * (w0 + w1)
             en.drive_work += torque * w_mid * dt
@@ -441,16 +472,15 @@ class BaseDynamics:
 
             # steer axis: torque lag, limit, implicit viscous damping
             scmd = max(-smax, min(smax, float(steer_cmd[i])))
-            storque = self.steer_torque[i] + lag * (scmd - self.steer_torque[i])
-            self.steer_torque[i] = storque
-            d0 = self.steer_rate[i]
-            k = dt / veh.steer_inertia
-            d1 = (d0 + k * storque) / (1.0 + k * p.steer_damping)
-            self.steer_rate[i] = d1
-            self.steer[i] += dt * d1
+            storque = steer_torque[i] + lag * (scmd - steer_torque[i])
+            steer_torque[i] = storque
+            d0 = steer_rate[i]
+            d1 = (d0 + k * storque) / steer_den
+            steer_rate[i] = d1
+            steer[i] += dt * d1
             d_mid = 0.5 * (d0 + d1)
             en.steer_work += storque * d_mid * dt
-            en.steer_damping_loss += p.steer_damping * d1 * d_mid * dt
+            en.steer_damping_loss += damping * d1 * d_mid * dt
             p_mech += storque * d_mid
 
         # base: tire forces (body frame) to E, semi-implicit Euler

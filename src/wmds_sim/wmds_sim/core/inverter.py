@@ -239,6 +239,7 @@ class InverterEmulator:
         self._monitor_since: float | None = None
         self._last_rx = -math.inf
         self._cyclic: dict[int, _Cyclic] = {}
+        self._next_due = -math.inf   # earliest due of the cyclic replies (-inf: not known)
         self._meas = _Measurement()
         self._setpoint_seen = False
         self._sp_cont = 0.0          # unwrapped position setpoint [counts]
@@ -439,12 +440,14 @@ class InverterEmulator:
             return []
         if period == READ_STOP:
             self._cyclic.pop(reg, None)
+            self._next_due = -math.inf
             return []
         if period != READ_ONCE:
             if reg not in self._cyclic and len(self._cyclic) >= MAX_CYCLIC:
                 self.counters.refused_cyclic += 1
                 return []
             self._cyclic[reg] = _Cyclic(period * 1e-3, t + period * 1e-3)
+            self._next_due = -math.inf
         reply = self._reply(reg)
         return [reply] if reply is not None else []
 
@@ -497,9 +500,10 @@ class InverterEmulator:
 
     def poll(self, t: float) -> list[CanFrame]:
         """Cyclic replies due at time ``t`` [s]."""
-        if self.silent or not self._cyclic:
+        if self.silent or not self._cyclic or t + 1e-9 < self._next_due:
             return []
         out = []
+        next_due = math.inf
         for reg, cyc in self._cyclic.items():
             if cyc.due <= t + 1e-9:
                 cyc.due += cyc.period
@@ -508,6 +512,9 @@ class InverterEmulator:
                 reply = self._reply(reg)
                 if reply is not None:
                     out.append(reply)
+            if cyc.due < next_due:
+                next_due = cyc.due
+        self._next_due = next_due
         return out
 
     @property

@@ -130,7 +130,9 @@ class Health:
     Conditions are named (``'odom_stale'``, ``'bad_input'``): :meth:`fault` and
     :meth:`warn` raise one, :meth:`clear` ends it. A raised condition is
     published at once and stays in the status for at least ``hold`` seconds after
-    it was last raised, so a single bad sample is seen by every subscriber.
+    it was last raised, so a single bad sample is seen by every subscriber; its
+    end (or a new level) is published at once too. Otherwise the status goes out
+    every ``period`` (2 Hz): /diagnostics is for people and the bag.
 
     Parameters
     ----------
@@ -202,10 +204,15 @@ class Health:
         self._raise(key, WARN, message)
 
     def clear(self, key: str) -> None:
-        """End a condition (it still shows until its hold time has passed)."""
+        """End a condition (it still shows until its hold time has passed).
+
+        The status without it is published at once: a reader sees the condition
+        go as soon as it sees it come, not at the next regular publication.
+        """
         cond = self._conditions.get(key)
         if cond is not None and time.monotonic() - cond[2] >= self._hold:
             del self._conditions[key]
+            self.publish()
 
     def active(self, key: str) -> bool:
         """True while a condition is reported."""

@@ -49,8 +49,14 @@ __all__ = ['WatchdogNode', 'main', 'SPECS', 'STATE_PERIOD', 'GRAPH_PERIOD']
 #: Every parameter of the node: its own, the relay module's, the CAN bus's.
 SPECS: tuple[ParamSpec, ...] = WATCHDOG_SPECS + RELAY_SPECS + CAN_SPECS
 
-#: Period of the regular /safety/state publication (also sent at every transition) [s].
-STATE_PERIOD = 0.05
+#: Period of the regular /safety/state publication [s]: for people and the bag. It
+#: is also sent at once at every transition and whenever something a reader acts on
+#: changes (:meth:`WatchdogNode._state_key`), at most every STATE_MIN_INTERVAL.
+STATE_PERIOD = 0.5
+
+#: Smallest interval between two /safety/state sent on a change other than a
+#: transition [s] (a check flickering every loop is not published at 100 Hz).
+STATE_MIN_INTERVAL = 0.05
 
 #: Period of the ROS-graph query for the vanished-node detector [s].
 GRAPH_PERIOD = 0.2
@@ -116,7 +122,10 @@ class WatchdogNode(WmdsNode):
         self.estop_pressed: bool | None = None
         self._t_relay_status = -math.inf
         self._published: dict[str, bool] = {}
-        self._next_state = now
+        self._next_state = now   # checked every loop: _publish_state decides
+        self._state_sent_key: tuple[Any, ...] | None = None
+        self._state_sent = -math.inf
+        self._state_due = -math.inf
         self._next_graph = now
         self._trip_wall_time = ''
         self._recorded: set[tuple[TripCause, str]] = set()
@@ -308,8 +317,37 @@ class WatchdogNode(WmdsNode):
         """True when an arm request would succeed now."""
         return self.machine.state is SafetyState.DISARMED and not self.findings
 
+    def _state_key(self) -> tuple[Any, ...]:
+        """What a reader of /safety/state acts on; a change is published at once.
+
+        The state, readiness, relay, e-stop, the trip causes and which checks fail
+        (their causes and nodes, not their texts, which carry live figures).
+        """
+        trip = self.machine.trip
+        return (self.machine.state, self.ready(), self.relay_closed, self.estop_pressed,
+                None if trip is None else (trip.cause, trip.node),
+                len(self.machine.later_trips),
+                tuple((f.cause, f.node) for f in self.findings))
+
     def _publish_state(self, t: float) -> None:
-        self._next_state = t + STATE_PERIOD
+        """Publish /safety/state every STATE_PERIOD and at once on a change.
+
+        A transition (the state is part of the key) goes out at once, another
+        change of :meth:`_state_key` at most every STATE_MIN_INTERVAL.
+
+        Called by every loop iteration (``_next_state`` is never put ahead of now)
+        and by every transition.
+        """
+        key = self._state_key()
+        sent = self._state_sent_key
+        if t < self._state_due and sent is not None:
+            if key == sent:
+                return
+            if key[0] is sent[0] and t - self._state_sent < STATE_MIN_INTERVAL:
+                return   # not a transition: sent once the minimum interval has passed
+        self._state_sent_key = key
+        self._state_sent = t
+        self._state_due = t + STATE_PERIOD
         state = self.machine.state
         trip = self.machine.trip
         values: dict[str, str] = {

@@ -42,6 +42,7 @@ Services
 
 from __future__ import annotations
 
+import math
 import select
 import sys
 import time
@@ -49,21 +50,20 @@ from typing import Any
 
 import can
 from nav_msgs.msg import Odometry
-from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool
 from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.core.cdr import ImuEncoder, OdometryEncoder
 from wmds_common.core.clock import describe_step, LOGGED_STEP_NS, WallAnchor
 from wmds_common.core.params import ConfigError, ParamSpec
 from wmds_common.core.vehicle import CAN_SPECS, GRAVITY, VEHICLE_SPECS
-from wmds_common.msgs import yaw_quaternion
 from wmds_common.node import run_node, WmdsNode
 from wmds_common.topics import FRAME_BASE, FRAME_ODOM, IMU, ODOM, STREAM_QOS
 from wmds_drive_can.core.inverter_config import INVERTER_ROLES, INVERTER_SPECS
 from wmds_safety.core.relay_config import RELAY_SPECS
 
 from .core.config import PLANT_SPECS, SimConfig
-from .core.sensors import Measurement
+from .core.sensors import Measurement, SensorParams
 from .core.simulation import Simulation
 from .core.types import CanFrame
 
@@ -135,6 +135,43 @@ class _FrameReader:
             into.append((stamp if -1.0 < stamp - now <= 0.0 else now, frame))
 
 
+class SensorEncoders:
+    """The CDR bytes of /wmds/odom and /wmds/imu for one measurement (published as bytes).
+
+    Byte for byte what ``serialize_message`` gives for the Odometry and Imu the node
+    used to fill (:mod:`wmds_common.core.cdr`): frame ids, covariances from the noise
+    of :class:`wmds_sim.core.sensors.SensorParams` (variances; 0 when noise-free), the
+    orientation a rotation by the yaw about z, the IMU's z a level base at rest (g).
+    Publishing bytes skips rclpy's conversion of the message, the larger part of a
+    publish's CPU.
+    """
+
+    def __init__(self, sensor: SensorParams) -> None:
+        pos, yaw = sensor.position_noise_std ** 2, sensor.yaw_noise_std ** 2
+        vel, gyro = sensor.velocity_noise_std ** 2, sensor.gyro_noise_std ** 2
+        acc = sensor.accel_noise_std ** 2
+        pose_cov = [0.0] * 36
+        pose_cov[0] = pose_cov[7] = pos
+        pose_cov[35] = yaw
+        twist_cov = [0.0] * 36
+        twist_cov[0] = twist_cov[7] = vel
+        twist_cov[35] = gyro
+        self._odom = OdometryEncoder(FRAME_ODOM, FRAME_BASE, pose_cov, twist_cov)
+        self._imu = ImuEncoder(FRAME_BASE, (0.0,) * 8 + (yaw,), (0.0,) * 8 + (gyro,),
+                               (acc, 0.0, 0.0, 0.0, acc, 0.0, 0.0, 0.0, 0.0))
+
+    def encode(self, stamp_ns: int, m: Measurement) -> tuple[bytes, bytes]:
+        """(Odometry, Imu) bytes of measurement ``m`` stamped ``stamp_ns`` [ns, ROS clock]."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        q = (0.0, 0.0, math.sin(0.5 * m.yaw), math.cos(0.5 * m.yaw))  # yaw_quaternion
+        r = m.yaw_rate
+        odom = self._odom.encode(sec, nanosec, (m.x, m.y, 0.0), q, (m.vx, m.vy, 0.0),
+                                 (0.0, 0.0, r))
+        imu = self._imu.encode(sec, nanosec, q, (0.0, 0.0, r),
+                               (m.ax, m.ay, GRAVITY))  # specific force of a level base at rest
+        return odom, imu
+
+
 class PlantNode(WmdsNode):
     """The simulated plant (see the module docstring)."""
 
@@ -155,12 +192,7 @@ class PlantNode(WmdsNode):
         self._odom_pub = self.create_publisher(Odometry, ODOM, STREAM_QOS)
         self._imu_pub = self.create_publisher(Imu, IMU, STREAM_QOS)
         self.create_service(SetBool, '~/press_estop', self._on_press_estop)
-        self._odom = Odometry()
-        self._odom.header.frame_id = FRAME_ODOM
-        self._odom.child_frame_id = FRAME_BASE
-        self._imu = Imu()
-        self._imu.header.frame_id = FRAME_BASE
-        self._set_covariances()
+        self._encoders = SensorEncoders(self.cfg.sensor)
         self._dropped_steps = 0
         self._sent = 0
         self._send_errors = 0
@@ -276,44 +308,14 @@ class PlantNode(WmdsNode):
             self.get_logger().warn(f'{describe_step(step_ns)}: the stamps of /wmds/odom and '
                                    f'/wmds/imu follow it')
 
-    def _stamp(self, t: float) -> Any:
-        """The stamp of simulated time ``t`` (dropped time included) on the ROS clock."""
-        mono_ns = self._t0_ns + int(round(t * 1e9))
-        return Time(nanoseconds=self._anchor.wall_ns(mono_ns)).to_msg()
+    def _stamp_ns(self, t: float) -> int:
+        """The stamp [ns] of simulated time ``t`` (dropped time included) on the ROS clock."""
+        return self._anchor.wall_ns(self._t0_ns + int(round(t * 1e9)))
 
     def _publish(self, m: Measurement) -> None:
-        stamp = self._stamp(m.t + self._dropped_steps * self.dt)
-        q = yaw_quaternion(m.yaw)
-        o = self._odom
-        o.header.stamp = stamp
-        o.pose.pose.position.x = m.x
-        o.pose.pose.position.y = m.y
-        o.pose.pose.orientation = q
-        o.twist.twist.linear.x = m.vx
-        o.twist.twist.linear.y = m.vy
-        o.twist.twist.angular.z = m.yaw_rate
-        self._odom_pub.publish(o)
-        imu = self._imu
-        imu.header.stamp = stamp
-        imu.orientation = q
-        imu.angular_velocity.z = m.yaw_rate
-        imu.linear_acceleration.x = m.ax
-        imu.linear_acceleration.y = m.ay
-        imu.linear_acceleration.z = GRAVITY  # specific force of a level base at rest
+        odom, imu = self._encoders.encode(self._stamp_ns(m.t + self._dropped_steps * self.dt), m)
+        self._odom_pub.publish(odom)
         self._imu_pub.publish(imu)
-
-    def _set_covariances(self) -> None:
-        s = self.cfg.sensor
-        pos, yaw, vel = s.position_noise_std ** 2, s.yaw_noise_std ** 2, s.velocity_noise_std ** 2
-        self._odom.pose.covariance[0] = self._odom.pose.covariance[7] = pos
-        self._odom.pose.covariance[35] = yaw
-        self._odom.twist.covariance[0] = self._odom.twist.covariance[7] = vel
-        self._odom.twist.covariance[35] = s.gyro_noise_std ** 2
-        self._imu.orientation_covariance[8] = yaw
-        self._imu.angular_velocity_covariance[8] = s.gyro_noise_std ** 2
-        acc = s.accel_noise_std ** 2
-        self._imu.linear_acceleration_covariance[0] = acc
-        self._imu.linear_acceleration_covariance[4] = acc
 
     def _report(self) -> None:
         sim = self.sim

@@ -34,6 +34,28 @@ def pytest_configure(config: pytest.Config) -> None:
         config.pluginmanager.register(ProcessGuard(), 'wmds-process-guard')
 
 
+def _announce(text: str) -> None:
+    """One line on stderr, past pytest's capture (``WMDS_ANNOUNCE_CASES=1``)."""
+    try:
+        with open('/proc/uptime') as f:
+            uptime = f.read().split()[0]
+    except OSError:
+        uptime = '?'
+    os.write(2, f'\nvcan_vm_test: case {text} at {uptime} s\n'.encode())
+
+
+def pytest_runtest_logstart(nodeid: str, location: object) -> None:
+    # The vcan guest (scripts/vcan_vm_test.sh) says which case runs, so that a guest
+    # stopped at its time limit names the case it was in.
+    if os.environ.get('WMDS_ANNOUNCE_CASES') == '1':
+        _announce(f'START {nodeid}')
+
+
+def pytest_runtest_logfinish(nodeid: str, location: object) -> None:
+    if os.environ.get('WMDS_ANNOUNCE_CASES') == '1':
+        _announce(f'END {nodeid}')
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.get_closest_marker('slow') and not item.get_closest_marker('timeout'):

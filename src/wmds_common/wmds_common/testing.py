@@ -332,26 +332,53 @@ def stop_processes(processes: Iterable[TestProcess], grace: float = 5.0,
     return _wait_gone(left, kill_wait)
 
 
-def reap_after(parent: int, token: str, poll: float = 0.5) -> None:
-    """The reaper's loop: once ``parent`` is gone, SIGKILL every process with ``token``.
-
-    Runs in a process of its own (:class:`ProcessGuard` starts it), so that a
-    pytest that ends without its teardowns (killed, ``os._exit`` after a
-    time-out) leaves no node running.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    first = _stat(parent)
-    while first is not None:
-        now = _stat(parent)
-        if now is None or now[2] != first[2] or now[0] in 'ZX':
-            break
-        time.sleep(poll)
-    left = session_processes(token)
-    if left:
-        print('wmds process guard: pytest ended with these test processes running, killed: '
-              + ', '.join(map(str, left)), file=sys.stderr, flush=True)
-        for process in left:
-            _send(process, signal.SIGKILL)
+#: The reaper (:class:`ProcessGuard`), a ``python -I -S -c`` of its own: only the standard
+#: library's builtins (no rclpy import: in the vcan guest a cold import costs 12 s).
+#: argv: the pytest pid, the session token, SESSION_ENV. Once that pid is gone (or reused), it
+#: SIGKILLs every process whose environment holds the token, and their groups.
+REAPER = r"""
+import os, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+parent, token, key = int(sys.argv[1]), sys.argv[2].encode(), sys.argv[3].encode()
+def stat(pid):
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[2]), int(fields[19])
+first = stat(parent)
+while first is not None:
+    now = stat(parent)
+    if now is None or now[2] != first[2] or now[0] in 'ZX':
+        break
+    time.sleep(0.5)
+killed = []
+for entry in os.listdir('/proc'):
+    if not entry.isdigit() or int(entry) == os.getpid():
+        continue
+    try:
+        with open(f'/proc/{entry}/environ', 'rb') as f:
+            environ = f.read().split(b'\0')
+    except OSError:
+        continue
+    marks = [v for k, _, v in (x.partition(b'=') for x in environ) if k == key]
+    if not marks or token not in marks[0].split(b','):
+        continue
+    info = stat(entry)
+    if info is None or info[0] in 'ZX':
+        continue
+    try:
+        if info[1] == int(entry):
+            os.killpg(info[1], signal.SIGKILL)
+        os.kill(int(entry), signal.SIGKILL)
+        killed.append(entry)
+    except OSError:
+        pass
+if killed:
+    print('wmds process guard: pytest ended with test processes running; killed pids '
+          + ', '.join(killed), file=sys.stderr, flush=True)
+"""
 
 
 class ProcessGuard:
@@ -387,8 +414,7 @@ class ProcessGuard:
         """Start the reaper; mark this run's processes from now on."""
         clean = {k: v for k, v in os.environ.items() if k not in (SESSION_ENV, OWNER_ENV)}
         self._reaper = subprocess.Popen(
-            [sys.executable, '-c', 'import sys; from wmds_common.testing import reap_after; '
-             'reap_after(int(sys.argv[1]), sys.argv[2])', str(os.getpid()), self.token],
+            [sys.executable, '-I', '-S', '-c', REAPER, str(os.getpid()), self.token, SESSION_ENV],
             env=clean, stdin=subprocess.DEVNULL, start_new_session=True)
         outer = os.environ.get(SESSION_ENV)
         os.environ[SESSION_ENV] = f'{outer},{self.token}' if outer else self.token

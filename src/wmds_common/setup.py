@@ -20,5 +20,9 @@ setup(
     entry_points={
         'console_scripts': [
         ],
+        # The simulated CAN bus with per-block sockets (wmds_common/multicast_can.py).
+        'can.interface': [
+            'wmds_multicast = wmds_common.multicast_can:WmdsMulticastBus',
+        ],
     },
 )

@@ -87,6 +87,27 @@ READABLE_REGISTERS = frozenset({
 _ERROR_MASK = 0xFFFF
 _STANDSTILL_RPM = 10.0
 
+# The registers and status bits as plain ints (an IntEnum/IntFlag operation costs a
+# few µs; the emulation answers some 1650 reads a second).
+_ACTUAL_SPEED = int(Reg.ACTUAL_SPEED)
+_ACTUAL_POSITION = int(Reg.ACTUAL_POSITION)
+_TORQUE_ACTUAL = int(Reg.TORQUE_ACTUAL)
+_ACTUAL_CURRENT = int(Reg.ACTUAL_CURRENT)
+_STATUS = int(Reg.STATUS)
+_ERRORS = int(Reg.ERRORS)
+_SPEED_SETPOINT = int(Reg.SPEED_SETPOINT)
+_MODE = int(Reg.MODE)
+_POSITION_SETPOINT = int(Reg.POSITION_SETPOINT)
+_TORQUE_SETPOINT = int(Reg.TORQUE_SETPOINT)
+_CAN_TIMEOUT = int(Reg.CAN_TIMEOUT)
+_BTB_READY = int(Reg.BTB_READY)
+_RUN_INPUT = int(Reg.RUN_INPUT)
+_ST_ENABLED = int(StatusFlag.ENABLED)
+_ST_OK_READY = int(StatusFlag.DRIVE_OK | StatusFlag.READY)
+_ST_POSITION_CONTROL = int(StatusFlag.POSITION_CONTROL)
+_ST_IN_POSITION = int(StatusFlag.IN_POSITION)
+_ST_STANDSTILL = int(StatusFlag.STANDSTILL)
+
 
 def wrap_s32(value: float) -> int:
     """Wrap an integer count into the signed 32-bit range (never -2^31).
@@ -249,6 +270,24 @@ class InverterEmulator:
         self._sp_rate = 0.0          # [counts/s]
         self._hold_angle = 0.0
         self._counts_per_rad = config.counts_per_rev * config.gear_ratio / (2.0 * math.pi)
+        self._position_mode = config.mode is AxisMode.POSITION
+        cfg = config
+        #: The registers whose value is a constant of the configuration.
+        self._constants: dict[int, int] = {int(reg): int(value) for reg, value in (
+            (Reg.MOTOR_TEMPERATURE, cfg.temperatures_raw[0]),
+            (Reg.IGBT_TEMPERATURE, cfg.temperatures_raw[1]),
+            (Reg.AIR_TEMPERATURE, cfg.temperatures_raw[2]),
+            (Reg.RX_ID, cfg.rx_id),
+            (Reg.TX_ID, cfg.tx_id),
+            (Reg.DEVICE_CURRENT, cfg.device_current_raw),
+            (Reg.SPEED_MAX, int(round(cfg.speed_max_rpm))),
+            (Reg.CURRENT_200PC, cfg.current_200pc_raw),
+            (Reg.BUS_VOLTAGE, max(0, min(0xFFFF, int(round(
+                cfg.bus_voltage * cfg.bus_voltage_digits_per_volt))))),
+        )}
+        #: The last reply of each register, as (value, frame): a value unchanged since
+        #: is answered with the same (immutable) frame.
+        self._replies: dict[int, tuple[int, CanFrame]] = {}
 
     # ------------------------------------------------------------------ hooks
     def set_fault(self, bits: int) -> None:
@@ -301,62 +340,64 @@ class InverterEmulator:
         """Register 0x40."""
         w = 0
         if self.enabled:
-            w |= StatusFlag.ENABLED
+            w |= _ST_ENABLED
         if self.errors == 0:
-            w |= StatusFlag.DRIVE_OK | StatusFlag.READY
-        if self.config.mode is AxisMode.POSITION:
-            w |= StatusFlag.POSITION_CONTROL
+            w |= _ST_OK_READY
+        if self._position_mode:
+            w |= _ST_POSITION_CONTROL
             if self.enabled and abs(self._position_error()) <= self.config.in_position_tolerance:
-                w |= StatusFlag.IN_POSITION
+                w |= _ST_IN_POSITION
         if abs(self._motor_rpm()) < _STANDSTILL_RPM:
-            w |= StatusFlag.STANDSTILL
-        return int(w)
+            w |= _ST_STANDSTILL
+        return w
 
     def register_value(self, reg: int) -> int | None:
         """The value the device reports for ``reg``, or None when it has none."""
         cfg = self.config
         m = self._meas
-        if reg == Reg.ACTUAL_SPEED:
+        if reg == _ACTUAL_SPEED:
             return _clamp16(self._motor_rpm() / cfg.speed_max_rpm * INT16_LIMIT)
-        if reg == Reg.ACTUAL_POSITION:
+        if reg == _ACTUAL_POSITION:
             return wrap_s32(m.angle * self._counts_per_rad)
-        if reg == Reg.TORQUE_ACTUAL:
+        if reg == _TORQUE_ACTUAL:
             return _clamp16(m.torque / cfg.torque_full_scale * INT16_LIMIT)
-        if reg == Reg.ACTUAL_CURRENT:
+        if reg == _ACTUAL_CURRENT:
             amps = m.torque / cfg.gear_ratio / cfg.torque_constant
             return _clamp16(amps * 10.0 * cfg.current_200pc_raw / (2.0 * cfg.device_current_raw))
-        if reg == Reg.STATUS:
+        if reg == _STATUS:
             return self.status_word
-        if reg == Reg.ERRORS:
+        if reg == _ERRORS:
             return self.error_word
-        values = {
-            Reg.SPEED_SETPOINT: self.speed_digits,
-            Reg.MOTOR_TEMPERATURE: cfg.temperatures_raw[0],
-            Reg.IGBT_TEMPERATURE: cfg.temperatures_raw[1],
-            Reg.AIR_TEMPERATURE: cfg.temperatures_raw[2],
-            Reg.MODE: 0x0000 if self.enabled else 0x0004,
-            Reg.RX_ID: cfg.rx_id,
-            Reg.TX_ID: cfg.tx_id,
-            Reg.POSITION_SETPOINT: self.position_raw,
-            Reg.TORQUE_SETPOINT: self.torque_digits,
-            Reg.DEVICE_CURRENT: cfg.device_current_raw,
-            Reg.SPEED_MAX: int(round(cfg.speed_max_rpm)),
-            Reg.CAN_TIMEOUT: self.can_timeout_ms,
-            Reg.CURRENT_200PC: cfg.current_200pc_raw,
-            Reg.BTB_READY: 1 if self.ready else 0,
-            Reg.RUN_INPUT: 1 if self.run_input else 0,
-            Reg.BUS_VOLTAGE: max(0, min(0xFFFF, int(round(
-                cfg.bus_voltage * cfg.bus_voltage_digits_per_volt)))),
-        }
-        value = values.get(reg)  # type: ignore[call-overload]
-        return None if value is None else int(value)
+        value = self._constants.get(reg)
+        if value is not None:
+            return value
+        if reg == _SPEED_SETPOINT:
+            return int(self.speed_digits)
+        if reg == _MODE:
+            return 0x0000 if self.enabled else 0x0004
+        if reg == _POSITION_SETPOINT:
+            return int(self.position_raw)
+        if reg == _TORQUE_SETPOINT:
+            return int(self.torque_digits)
+        if reg == _CAN_TIMEOUT:
+            return int(self.can_timeout_ms)
+        if reg == _BTB_READY:
+            return 1 if self.ready else 0
+        if reg == _RUN_INPUT:
+            return 1 if self.run_input else 0
+        return None
 
     def _reply(self, reg: int) -> CanFrame | None:
         value = self.register_value(reg)
         if value is None:
             return None
         self.counters.sent += 1
-        return CanFrame(self.config.tx_id, encode_reply(reg, value))
+        last = self._replies.get(reg)
+        if last is not None and last[0] == value:
+            return last[1]
+        frame = CanFrame(self.config.tx_id, encode_reply(reg, value))
+        self._replies[reg] = (value, frame)
+        return frame
 
     # ------------------------------------------------------------------ frames in
     def receive(self, frame: CanFrame, t: float) -> list[CanFrame]:

@@ -230,6 +230,40 @@ def test_joint_state(case: tuple) -> None:
     assert cdr.decode_joint_state(ours).name == tuple(names)
 
 
+@SETTINGS
+@given(frame_id=ascii_ids, names=st.lists(ascii_ids, max_size=7),
+       order=st.permutations(range(8)), other=st.booleans())
+def test_the_joint_state_decoder_agrees_with_the_general_walk(
+        frame_id: str, names: list[str], order: list[int], other: bool) -> None:
+    """Every combination of present sequences, in any order, ours and rclpy's bytes."""
+    dec = cdr.JointStateDecoder(frame_id, names)
+    fast_names = []
+    for mask in order:
+        present = (bool(mask & 1), bool(mask & 2), bool(mask & 4))
+        sent_names = names + ['extra'] if other else names
+        seqs = [[float(i + 10 * k) for i in range(len(sent_names))] if p else []
+                for k, p in enumerate(present)]
+        ours = cdr.JointStateEncoder(frame_id, sent_names, *present).encode(5, 6, *seqs)
+        msg = JointState(name=sent_names, position=seqs[0], velocity=seqs[1], effort=seqs[2])
+        ros_header(msg.header, (5, 6), frame_id)
+        for data in (ours, serialize_message(msg)):
+            got = dec.decode(data)
+            assert got == cdr.decode_joint_state(data)
+            assert got.name == tuple(sent_names)
+        fast_names.append(dec.decode(ours).name)
+    # The fast path hands back the names given at construction, not a new tuple.
+    assert all(x is fast_names[0] for x in fast_names) != other
+
+
+def test_the_joint_state_decoder_refuses_truncated_bytes() -> None:
+    data = cdr.JointStateEncoder('base', ['a', 'b']).encode(1, 2, (1, 2), (3, 4), (5, 6))
+    dec = cdr.JointStateDecoder('base', ['a', 'b'])
+    assert dec.decode(data).effort == (5.0, 6.0)
+    for n in range(len(data)):
+        with pytest.raises(ValueError, match='cannot decode JointState: '):
+            dec.decode(data[:n])
+
+
 @pytest.mark.parametrize('length', range(21))
 def test_every_frame_id_length_up_to_20(length: int) -> None:
     """Every padding case in a row (hypothesis may not draw them all)."""

@@ -42,13 +42,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import struct
+from typing import Any
 
 __all__ = [
     'ENCAPSULATION', 'AccelStampedData', 'AccelStampedEncoder', 'CdrError', 'HeaderData',
-    'HeaderEncoder', 'ImuData', 'ImuEncoder', 'JointStateData', 'JointStateEncoder',
-    'OdometryData', 'OdometryEncoder', 'Stamp', 'Vector3StampedData', 'Vector3StampedEncoder',
-    'decode_accel_stamped', 'decode_header', 'decode_imu', 'decode_joint_state',
-    'decode_odometry', 'decode_vector3_stamped', 'stamp_seconds',
+    'HeaderEncoder', 'ImuData', 'ImuEncoder', 'JointStateData', 'JointStateDecoder',
+    'JointStateEncoder', 'OdometryData', 'OdometryEncoder', 'Stamp', 'Vector3StampedData',
+    'Vector3StampedEncoder', 'decode_accel_stamped', 'decode_header', 'decode_imu',
+    'decode_joint_state', 'decode_odometry', 'decode_vector3_stamped', 'stamp_seconds',
 ]
 
 #: The encapsulation header: CDR little endian (representation 0x0001), options 0.
@@ -722,6 +723,19 @@ def _count(data: bytes, at: int, min_size: int, what: str) -> tuple[int, int]:
     return count, at
 
 
+_DOUBLES: dict[int, struct.Struct] = {}
+
+
+def _doubles_of(count: int) -> struct.Struct:
+    """The Struct of ``count`` float64 (cached up to 64: counts come from the wire)."""
+    layout = _DOUBLES.get(count)
+    if layout is None:
+        layout = struct.Struct(f'<{count}d')
+        if count <= 64:
+            _DOUBLES[count] = layout
+    return layout
+
+
 def decode_joint_state(data: bytes) -> JointStateData:
     """Decode a JointState (any frame_id, names and sequence lengths).
 
@@ -745,8 +759,116 @@ def decode_joint_state(data: bytes) -> JointStateData:
             if at + 8 * count > len(data):
                 raise _fail('JointState', f'{what}: {count} values at byte {at} run past '
                                           f'the end ({len(data)} bytes)')
-            seqs.append(struct.unpack_from(f'<{count}d', data, at))
+            seqs.append(_doubles_of(count).unpack_from(data, at))
             at += 8 * count
         else:
             seqs.append(())
     return JointStateData(header, tuple(names), seqs[0], seqs[1], seqs[2])
+
+
+class JointStateDecoder:
+    """Decode JointStates whose frame_id and names are expected to be known.
+
+    When the bytes from the frame_id's length to the last name equal those
+    :class:`JointStateEncoder` writes for ``frame_id`` and ``name`` (zero
+    padding included) and each of the three counts is 0 or ``len(name)``, the
+    values are unpacked with one precompiled Struct at fixed offsets and the
+    names are not decoded again. Any other message (other names, a sender's
+    non-zero padding, as rclpy's, other counts) goes to
+    :func:`decode_joint_state`, so every valid message decodes correctly.
+
+    Parameters
+    ----------
+    frame_id : str
+        The expected frame_id.
+    name : sequence of str
+        The expected joint names.
+
+    Notes
+    -----
+    The first count's offset does not depend on the counts, and each next
+    count's offset depends only on the counts before it; so a layout whose
+    unpacked counts all equal its own is the message's layout.
+    """
+
+    __slots__ = ('_prefix', '_end', '_name', '_frame_id', '_layouts', '_last')
+
+    def __init__(self, frame_id: str, name: Sequence[str]) -> None:
+        lay = _Layout('JointState')
+        lay.header(frame_id)
+        lay.u32(len(name))
+        for i, joint in enumerate(name):
+            lay.string(joint, f'name[{i}]')
+        self._prefix = bytes(lay.buf[12:])
+        self._end = len(lay.buf)
+        self._name = tuple(name)
+        self._frame_id = frame_id
+        n = len(name)
+        # (counts, Struct of the tail: stamp, then count [, doubles] x 3) for each
+        # combination of present sequences, all-present first.
+        self._layouts: list[tuple[tuple[int, int, int], struct.Struct]] = []
+        for mask in (7, 0, 1, 2, 3, 4, 5, 6):
+            counts = (n if mask & 1 else 0, n if mask & 2 else 0, n if mask & 4 else 0)
+            rel = self._end - _HDR
+            fmt = f'<iI{self._end - 12}x'  # the stamp, then skip to the names' end
+            for count in counts:
+                pad = _align(rel, 4) - rel
+                fmt += f'{pad}xI'
+                rel += pad + 4
+                if count:
+                    pad = _align(rel, 8) - rel
+                    fmt += f'{pad}x{count}d'
+                    rel += pad + 8 * count
+            self._layouts.append((counts, struct.Struct(fmt)))
+        self._last = self._layouts[0]
+
+    def decode(self, data: bytes) -> JointStateData:
+        """Decode one message.
+
+        Parameters
+        ----------
+        data : bytes
+            The serialised message, encapsulation header included.
+
+        Returns
+        -------
+        JointStateData
+            Its ``name`` is the tuple given at construction when the fast path
+            applies.
+
+        Raises
+        ------
+        CdrError
+            Malformed bytes; the message names the type and the reason.
+        """
+        if data[12:self._end] != self._prefix or data[:2] != b'\x00\x01':
+            return decode_joint_state(data)
+        counts, layout = self._last
+        v = self._unpack(layout, data, counts)
+        if v is None:
+            for counts, layout in self._layouts:
+                v = self._unpack(layout, data, counts)
+                if v is not None:
+                    self._last = (counts, layout)
+                    break
+            else:
+                return decode_joint_state(data)
+        at = 3
+        seqs = []
+        for count in counts:
+            seqs.append(v[at:at + count])
+            at += count + 1
+        return JointStateData(HeaderData((v[0], v[1]), self._frame_id), self._name,
+                              seqs[0], seqs[1], seqs[2])
+
+    @staticmethod
+    def _unpack(layout: struct.Struct, data: bytes,
+                counts: tuple[int, int, int]) -> tuple[Any, ...] | None:
+        """The tail unpacked by ``layout`` if its counts are ``counts``, else None."""
+        if len(data) < 4 + layout.size:
+            return None
+        v = layout.unpack_from(data, 4)
+        p, vel, e = counts
+        if v[2] != p or v[3 + p] != vel or v[4 + p + vel] != e:
+            return None
+        return v

@@ -412,3 +412,71 @@ def test_bus_down_and_up_is_survived(bus: dict[str, Any], responder: Responder,
         subprocess.run(['ip', 'link', 'set', 'vcan0', 'up'], check=False)
         code = bridge.stop(10.0 * SCALE)
     assert code == 0, bridge.output()
+
+
+def _status_facts(array: Any) -> tuple:
+    """What a reader acts on in one /drive/status: level, enabled, errors, warnings."""
+    return tuple((s.name, s.level, _values(s)['enabled'], _values(s)['errors'],
+                  _values(s)['warnings']) for s in array.status)
+
+
+@pytest.mark.graph
+def test_status_at_most_at_its_rate_without_a_change(
+        bus: dict[str, Any], responder: Responder, graph_env: dict[str, str], probe: Probe,
+        profile_path: str) -> None:
+    """Unchanged statuses come at most at the profile's status_rate (the bridge sent 20 Hz).
+
+    The watchdog's drive_status_timeout covers at least three periods.
+    """
+    rate = TIMING['status_rate']
+    watchdog = load_profile('prototype').for_node('watchdog')
+    assert rate * watchdog['drive_status_timeout'] >= 3.0, (rate, watchdog)
+    assert rate < 20.0 / 1.5   # the bound below is not met by the former 20 Hz
+    probe.subscribe(DRIVE_STATUS, DiagnosticArray, 200)
+    bridge = _bridge(bus, graph_env, profile_path)
+    try:
+        assert _wait(lambda: len(_statuses(probe)) == 6)
+        n0 = len(probe.messages(DRIVE_STATUS))
+        window = 4.0 * max(1.0, SCALE)
+        time.sleep(window)
+        quiet = probe.messages(DRIVE_STATUS)[n0:]
+        unchanged = sum(1 for a, b in zip(quiet, quiet[1:], strict=False)
+                        if _status_facts(a) == _status_facts(b))
+        print(f'/drive/status over {window:g} s: {len(quiet)} messages, {unchanged} unchanged '
+              f'from the one before (status_rate {rate:g} Hz)')
+        assert unchanged <= 1.5 * rate * window + 1, (len(quiet), unchanged)
+        assert len(quiet) >= 0.5 * rate * window, len(quiet)   # and they do come
+        assert bridge.alive()
+    finally:
+        code = bridge.stop(10.0 * SCALE)
+    assert code == 0, bridge.output()
+
+
+@pytest.mark.graph
+def test_status_at_once_on_a_change(
+        bus: dict[str, Any], responder: Responder, graph_env: dict[str, str], probe: Probe,
+        profile_path: str) -> None:
+    """/drive/status at 1 Hz: every change of an inverter's error bits is sent at once.
+
+    Six toggles of an error bit 0.5 s apart are all seen only if each one is
+    published when it happens: a 1 Hz stream shows at most four of them.
+    """
+    probe.subscribe(DRIVE_STATUS, DiagnosticArray, 200)
+    bridge = _bridge(bus, graph_env, profile_path, status_rate=1.0)
+    try:
+        assert _wait(lambda: len(_statuses(probe)) == 6 and all(
+            s.level == b'\x00' for s in _statuses(probe).values())), _statuses(probe)
+        n1 = len(probe.messages(DRIVE_STATUS))
+        toggles = 6
+        for k in range(toggles):
+            responder.devices[1].errors = (1 << 9) if k % 2 == 0 else 0
+            time.sleep(0.5 * max(1.0, SCALE))
+        seen = [_values(s)['errors'] for a in probe.messages(DRIVE_STATUS)[n1:]
+                for s in a.status if s.name == 'can_bridge/traction_2']
+        runs = [e for k, e in enumerate(seen) if k == 0 or e != seen[k - 1]]
+        print(f'error bit toggled {toggles} times: /drive/status showed {runs}')
+        assert len(runs) >= toggles, runs
+        assert bridge.alive()
+    finally:
+        code = bridge.stop(10.0 * SCALE)
+    assert code == 0, bridge.output()

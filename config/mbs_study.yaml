@@ -23,7 +23,7 @@
     steer_torque_max: 1200.0 # [N m]
     mu_max: 1.0              # friction demand limit; rollover check uses it
     # --- CAN bus (python-can) ---
-    can_interface: udp_multicast   # socketcan on the prototype
+    can_interface: wmds_multicast  # socketcan on the prototype (simulated bus: wmds_common.multicast_can)
     can_channel: 239.74.163.2      # can0 on the prototype
     can_bitrate: 500000
     # --- BAMOCAR-D3 inverters (bamocar.md): traction 1-3, steer 1-3 ---

@@ -44,9 +44,9 @@ def test_the_sniffer_process_times_the_frames_another_process_sends(tmp_path: Pa
     channel = unique_can_channel()
     out = tmp_path / 'sniff.json'
     sniffer = subprocess.Popen(
-        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'udp_multicast',
+        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'wmds_multicast',
          '--channel', channel, '--torque-id', hex(TORQUE_ID), '--out', str(out)])
-    bus = open_bus({'can_interface': 'udp_multicast', 'can_channel': channel,
+    bus = open_bus({'can_interface': 'wmds_multicast', 'can_channel': channel,
                     'can_bitrate': 500_000})
     try:
         time.sleep(1.5)  # the sniffer joins the group
@@ -93,7 +93,7 @@ def test_the_sniffer_writes_its_record_even_when_started_with_sigint_ignored(
     # write the (empty) record and exit 0 (a KeyboardInterrupt there failed a CI run).
     out = tmp_path / 'sniff.json'
     sniffer = subprocess.Popen(
-        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'udp_multicast',
+        [sys.executable, '-m', 'wmds_bringup.can_sniffer', '--interface', 'wmds_multicast',
          '--channel', unique_can_channel(), '--torque-id', hex(TORQUE_ID), '--out', str(out)],
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:

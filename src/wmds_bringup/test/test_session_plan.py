@@ -75,14 +75,18 @@ def test_manoeuvre_tuning_applies_unless_bypassed() -> None:
     assert 'lp_damping' not in plan.node('mca').overrides
 
 
-def test_simulation_uses_udp_multicast_on_the_profile_group_unless_told() -> None:
+def test_simulation_uses_wmds_multicast_on_the_profile_group_unless_told() -> None:
     plan = plan_session(SessionOptions(),
                         {**SHARED, 'can_interface': 'socketcan', 'can_channel': 'can0'})
     for node in ('can_bridge', 'plant', 'watchdog'):
-        assert plan.node(node).overrides['can_interface'] == 'udp_multicast'
+        assert plan.node(node).overrides['can_interface'] == 'wmds_multicast'
         assert plan.node(node).overrides['can_channel'] == sim_can_channel('can0')
     plan = plan_session(SessionOptions(can_channel='239.74.9.9'), SHARED)
     assert plan.node('plant').overrides['can_channel'] == '239.74.9.9'
+    # python-can's udp_multicast still runs on the profile's group when asked for.
+    plan = plan_session(SessionOptions(can_interface='udp_multicast'), SHARED)
+    assert plan.node('plant').overrides['can_interface'] == 'udp_multicast'
+    assert plan.node('plant').overrides['can_channel'] == SHARED['can_channel']
 
 
 def test_hardware_has_no_plant_and_keeps_the_profile_bus() -> None:

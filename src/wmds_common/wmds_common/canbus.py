@@ -1,4 +1,10 @@
-"""Opening the python-can bus from the three CAN parameters, the same in every node."""
+"""Opening the python-can bus from the three CAN parameters, the same in every node.
+
+The simulation's bus is ``wmds_multicast`` (:mod:`wmds_common.multicast_can`: one
+multicast port per block of 16 ids, filters below Python, no own frames);
+``udp_multicast`` (python-can's, every frame to every bus), ``socketcan`` and
+``virtual`` open as before.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,16 @@ from typing import Any
 
 import can
 
-__all__ = ['open_bus', 'describe_bus']
+__all__ = ['FILTERED_BELOW_RECV', 'SIMULATED_INTERFACES', 'describe_bus', 'open_bus']
+
+#: Interfaces without a bit rate (simulated buses).
+SIMULATED_INTERFACES = ('virtual', 'udp_multicast', 'wmds_multicast')
+
+#: Interfaces that apply ``can_filters`` below ``BusABC.recv`` (the kernel; the
+#: sockets per id block): ``recv(timeout=0)`` returns a matching frame that waits
+#: behind others. On the rest python-can filters in ``recv``, which then returns
+#: ``None`` at the first frame that does not match.
+FILTERED_BELOW_RECV = ('socketcan', 'wmds_multicast')
 
 #: Linux socket option (not exported by Python's socket module): 0 = deliver only the
 #: groups this socket joined. The default 1 delivers every group joined by any socket on
@@ -52,17 +67,23 @@ _UDP_RCVBUF = 512 * 1024
 
 
 def _enlarge_receive_buffer(bus: can.BusABC) -> None:
-    """Give a udp_multicast bus a receive buffer for 0.3 s of traffic, not 60 ms."""
+    """Give a udp_multicast bus a receive buffer for 0.3 s of traffic, not 60 ms.
+
+    A wmds_multicast bus gets the same buffer on each of its block sockets (each
+    carries a part of the traffic; the kernel only charges what is queued).
+    """
     sock = getattr(getattr(bus, '_multicast', None), '_socket', None)
-    if isinstance(sock, socket.socket):
+    socks = [sock] if isinstance(sock, socket.socket) else list(
+        getattr(bus, 'receive_sockets', ()))
+    for s in socks:
         try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF)
         except OSError:
             pass  # the default buffer: frames may be lost under load, nothing else changes
 
 
 def describe_bus(params: Mapping[str, Any]) -> str:
-    """``'udp_multicast:239.74.163.2'`` for logs and error messages."""
+    """``'wmds_multicast:239.74.163.2'`` for logs and error messages."""
     return f"{params['can_interface']}:{params['can_channel']}"
 
 
@@ -77,7 +98,7 @@ def open_bus(params: Mapping[str, Any], **kwargs: Any) -> can.BusABC:
     interface = params['can_interface']
     channel = params['can_channel']
     options: dict[str, Any] = dict(kwargs)
-    if interface not in ('virtual', 'udp_multicast'):
+    if interface not in SIMULATED_INTERFACES:
         options.setdefault('bitrate', params['can_bitrate'])
     try:
         bus = can.Bus(interface=interface, channel=channel, **options)
@@ -87,4 +108,6 @@ def open_bus(params: Mapping[str, Any], **kwargs: Any) -> can.BusABC:
     if interface == 'udp_multicast':
         _isolate_multicast_group(bus)
         _enlarge_receive_buffer(bus)
+    elif interface == 'wmds_multicast':
+        _enlarge_receive_buffer(bus)   # it isolates its groups itself, before binding
     return bus

@@ -63,7 +63,7 @@ class RelayEvent:
 
 
 class RelayModuleBus:
-    """The relay module on ``udp_multicast`` (or any python-can interface).
+    """The relay module on ``wmds_multicast``, the simulated bus (or any python-can interface).
 
     Parameters
     ----------
@@ -81,7 +81,7 @@ class RelayModuleBus:
         Period of the status frame [s]; 0 sends none (a silent module).
     """
 
-    def __init__(self, channel: str, interface: str = 'udp_multicast',
+    def __init__(self, channel: str, interface: str = 'wmds_multicast',
                  keepalive_id: int = 0x0F0, status_id: int = 0x0F1, timeout: float = 0.05,
                  rearm_frames: int = 10, status_period: float = 0.02) -> None:
         self.module = rp.RelayModule(timeout, rearm_frames)

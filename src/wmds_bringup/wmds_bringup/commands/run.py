@@ -50,9 +50,10 @@ def add_session_arguments(parser: argparse.ArgumentParser, maneuver: str = 't_ju
     parser.add_argument('--no-mca', action='store_true', default=None,
                         help='MCA bypass: no tilt, no washout, output = scaled input '
                              '(default for eight_track*)')
-    parser.add_argument('--can-interface', metavar='udp_multicast|socketcan|virtual',
+    parser.add_argument('--can-interface',
+                        metavar='wmds_multicast|udp_multicast|socketcan|virtual',
                         help='python-can interface of can_bridge, plant and watchdog '
-                             '(simulation default: udp_multicast)')
+                             '(simulation default: wmds_multicast)')
     parser.add_argument('--can-channel', metavar='CH',
                         help='python-can channel (simulation default: the multicast group '
                              'of the profile)')

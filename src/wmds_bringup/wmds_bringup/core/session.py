@@ -50,8 +50,15 @@ BUS_NODES = ('can_bridge', 'plant', 'watchdog')
 #: Control set-ups of the motion control (method.md §3).
 SETUPS = ('kinOLC', 'kinCLC', 'dynOLC', 'dynCLC')
 
-#: The simulated bus when the profile names no multicast group [udp_multicast group].
+#: The simulated bus when the profile names no multicast group [wmds_multicast group].
 DEFAULT_SIM_CHANNEL = '239.74.163.2'
+
+#: The simulated bus's interface unless ``--can-interface`` names another
+#: (wmds_common.multicast_can: one port per block of 16 ids, filters below Python).
+SIM_CAN_INTERFACE = 'wmds_multicast'
+
+#: Interfaces whose channel is a multicast group (the profile's group is used).
+MULTICAST_INTERFACES = ('wmds_multicast', 'udp_multicast')
 
 
 class SessionError(ValueError):
@@ -101,7 +108,7 @@ def default_no_mca(maneuver: str) -> bool:
 
 
 def sim_can_channel(profile_channel: object) -> str:
-    """The udp_multicast group of a simulated session: the profile's, if it is one."""
+    """The multicast group of a simulated session: the profile's, if it is one."""
     try:
         if ipaddress.ip_address(str(profile_channel)).is_multicast:
             return str(profile_channel)
@@ -266,9 +273,9 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
         interface = options.can_interface or str(shared.get('can_interface', 'socketcan'))
         channel = options.can_channel or str(shared.get('can_channel', 'can0'))
     else:
-        interface = options.can_interface or 'udp_multicast'
+        interface = options.can_interface or SIM_CAN_INTERFACE
         channel = options.can_channel or (
-            sim_can_channel(shared.get('can_channel')) if interface == 'udp_multicast'
+            sim_can_channel(shared.get('can_channel')) if interface in MULTICAST_INTERFACES
             else str(shared.get('can_channel', 'vcan0')))
     for node in BUS_NODES:
         if node in overrides:

@@ -50,10 +50,11 @@ VEHICLE_SPECS: tuple[ParamSpec, ...] = (
 #: python-can bus parameters, the same names in every node that opens the bus.
 CAN_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('can_interface', 'str',
-              'python-can interface: socketcan, udp_multicast, virtual or any other',
-              default='udp_multicast', read_only=True),
+              'python-can interface: socketcan, wmds_multicast (the simulated bus), '
+              'udp_multicast, virtual or any other',
+              default='wmds_multicast', read_only=True),
     ParamSpec('can_channel', 'str',
-              'python-can channel: can0 on the prototype, a multicast group for udp_multicast',
+              'python-can channel: can0 on the prototype, a multicast group for wmds_multicast',
               default='239.74.163.2', read_only=True),
     ParamSpec('can_bitrate', 'int', 'CAN bitrate [bit/s] (ignored by virtual buses)',
               default=500000, lower=10000, upper=1000000, unit='bit/s', read_only=True),

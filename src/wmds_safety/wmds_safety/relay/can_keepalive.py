@@ -6,7 +6,8 @@ Keep-alive and open command on ``relay_keepalive_id``, the module's status on
 every frame waiting on the bus and keeps the newest status: no reader thread, so
 the loop never waits for the interpreter lock held by one (on a bus carrying some
 3000 frames/s such a thread held it often enough to make the 10 ms loop late by
-20 ms). On ``socketcan`` the kernel filters for the status id; on interfaces whose
+20 ms). On ``socketcan`` the kernel filters for the status id, on ``wmds_multicast``
+the bus's block sockets do; on interfaces whose
 filters python-can applies in software the driver filters itself, because a
 software-filtered ``recv(timeout=0)`` returns ``None`` at the first other frame.
 """
@@ -19,7 +20,7 @@ import time
 from typing import Any
 
 import can
-from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.canbus import describe_bus, FILTERED_BELOW_RECV, open_bus
 
 from wmds_safety.core import relay_protocol as rp
 from wmds_safety.relay import RelayDriver, RelayDriverError, RelayFeedback
@@ -43,7 +44,7 @@ class CanKeepAliveDriver(RelayDriver):
     slack : float >= 0
         See :class:`RelayDriver` [s].
     describe : str
-        The bus for messages (``'udp_multicast:239.74.1.2'``).
+        The bus for messages (``'wmds_multicast:239.74.1.2'``).
     """
 
     name = 'can_keepalive'
@@ -74,7 +75,7 @@ class CanKeepAliveDriver(RelayDriver):
         """
         status_id = int(params['relay_status_id'])
         kernel_filter = ([{'can_id': status_id, 'can_mask': 0x7FF, 'extended': False}]
-                         if params['can_interface'] == 'socketcan' else None)
+                         if params['can_interface'] in FILTERED_BELOW_RECV else None)
         try:
             bus = open_bus(params, can_filters=kernel_filter)
         except can.CanError as exc:

@@ -426,3 +426,39 @@ def test_a_dead_or_frozen_watchdog_lets_the_module_drop(rig: Rig, sig: int) -> N
     if sig == signal.SIGSTOP:
         proc.signal(signal.SIGCONT)
         rig.wait_state(lambda s: s['state'] == 'TRIPPED')
+
+
+# ---------------------------------------------------------------- /safety/state rate
+
+def _state_facts(msg: Any) -> tuple[str, ...]:
+    """What a reader acts on in one /safety/state: state, readiness, trip cause."""
+    s = state_values(msg)
+    return s['state'], s['ready'], s['trip_cause'], s['trip_node']
+
+
+def test_state_at_2_hz_and_at_once_on_a_change(rig: Rig) -> None:
+    """/safety/state at most about 2 Hz while nothing changes (it was 20 Hz).
+
+    Then a lost heartbeat and its return: both flips of the readiness are
+    published (what the runner's wait for a settled ready relies on).
+    """
+    rig.start()
+    rig.wait_ready()
+    n0 = len(rig.probe.messages(SAFETY_STATE))
+    window = 4.0
+    time.sleep(window)
+    quiet = rig.probe.messages(SAFETY_STATE)[n0:]
+    print(f'/safety/state over {window:g} s while ready: {len(quiet)} messages')
+    # 2 Hz with margin; a check flickering on a loaded host adds changed messages only
+    unchanged = sum(1 for a, b in zip(quiet, quiet[1:], strict=False)
+                    if _state_facts(a) == _state_facts(b))
+    assert unchanged <= 1.5 * window / 0.5 + 1, [_state_facts(m) for m in quiet]
+    assert len(quiet) >= 0.5 * window / 0.5, len(quiet)   # and they do come
+    n1 = len(rig.probe.messages(SAFETY_STATE))
+    rig.feeder.update(beating={'plant'})
+    rig.wait_state(lambda s: s['ready'] == 'false' and 'mca' in s['checks'])
+    rig.feeder.update(beating=set(NODES))
+    rig.wait_ready()
+    readiness = [state_values(m)['ready'] for m in rig.probe.messages(SAFETY_STATE)[n1:]]
+    runs = [r for k, r in enumerate(readiness) if k == 0 or r != readiness[k - 1]]
+    assert runs[-2:] == ['false', 'true'] and 'false' in runs, runs

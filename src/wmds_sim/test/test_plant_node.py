@@ -1,4 +1,4 @@
-"""The plant process over a real python-can bus (udp_multicast, a group of its own) and DDS.
+"""The plant process over a real python-can bus (the profile's, a group of its own) and DDS.
 
 Frame-level checks of the emulated BAMOCAR-D3 and relay module against the
 running ``plant`` executable, the sensor topics, the plant-only hooks, and one
@@ -43,8 +43,9 @@ class Plant:
     def __init__(self, **overrides: Any) -> None:
         self.domain = unique_domain_id()
         self.channel = unique_can_channel()
-        self.bus_params = {'can_interface': 'udp_multicast', 'can_channel': self.channel,
-                           'can_bitrate': 500000}
+        # the profile's simulated bus (the plant opens the same interface)
+        self.bus_params = {'can_interface': load_profile('prototype').for_node('plant')[
+            'can_interface'], 'can_channel': self.channel, 'can_bitrate': 500000}
         self.proc = NodeProcess('wmds_sim', 'plant', params_files=[PROFILE],
                                 overrides={'can_channel': self.channel, **overrides},
                                 env=graph_env(self.domain))

@@ -1,6 +1,6 @@
 """The can_bridge against the plant's inverter emulation (wmds_sim), over a real bus.
 
-udp_multicast everywhere; socketcan/vcan0 again where the kernel has it (the VM
+wmds_multicast and udp_multicast everywhere; socketcan/vcan0 again where the kernel has it (the VM
 run of ``make test``). The plant's test hooks (``silent_inverters``,
 ``inject_error_bits``) are set through its parameter service.
 """
@@ -39,14 +39,15 @@ def _wait(condition: Any, timeout: float = 30.0) -> Any:
     return Probe.wait_for(condition, timeout * SCALE)
 
 
-@pytest.fixture(params=['udp_multicast', 'socketcan'])
+@pytest.fixture(params=['wmds_multicast', 'udp_multicast', 'socketcan'])
 def bus(request: pytest.FixtureRequest, can_channel: str) -> dict[str, Any]:
-    """udp_multicast everywhere, socketcan where vcan0 exists."""
+    """wmds_multicast (the simulation's) and python-can's udp_multicast everywhere,
+    socketcan where vcan0 exists."""
     if request.param == 'socketcan':
         if not Path('/sys/class/net/vcan0').exists():
             pytest.skip('no vcan0 on this kernel (the VM run of make test covers socketcan)')
         return {'can_interface': 'socketcan', 'can_channel': 'vcan0'}
-    return {'can_interface': 'udp_multicast', 'can_channel': can_channel}
+    return {'can_interface': request.param, 'can_channel': can_channel}
 
 
 def _statuses(probe: Probe) -> dict[str, Any]:

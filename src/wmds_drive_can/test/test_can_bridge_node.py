@@ -1,6 +1,6 @@
 """The can_bridge process against emulated inverters over a real python-can bus.
 
-Every test runs on ``udp_multicast`` (its own group) and, where the kernel has a
+Every test runs on ``wmds_multicast`` (its own group) and, where the kernel has a
 ``vcan0`` (the VM run of ``make test``), again on ``socketcan``/``vcan0``: the
 back2back pattern. The inverters are the test responder (responder.py).
 """
@@ -53,7 +53,7 @@ def _stretched(scale: float) -> dict[str, Any]:
     responder: the rates are divided and the time-outs multiplied by ``scale``, and
     the bridge runs without SCHED_FIFO (one real-time process would starve the
     responder on the guest's two emulated CPUs). The code paths are the same; the
-    profile's timing itself is proven on the host, on ``udp_multicast``.
+    profile's timing itself is proven on the host, on ``wmds_multicast``.
     """
     if scale <= 1.0:
         return {}
@@ -95,14 +95,14 @@ def _vcan_available() -> bool:
     return Path('/sys/class/net/vcan0').exists()
 
 
-@pytest.fixture(params=['udp_multicast', 'socketcan'])
+@pytest.fixture(params=['wmds_multicast', 'socketcan'])
 def bus(request: pytest.FixtureRequest, can_channel: str) -> dict[str, Any]:
-    """The bus parameters of one run: udp_multicast everywhere, socketcan where vcan0 is."""
+    """The bus parameters of one run: wmds_multicast everywhere, socketcan where vcan0 is."""
     if request.param == 'socketcan':
         if not _vcan_available():
             pytest.skip('no vcan0 on this kernel (the VM run of make test covers socketcan)')
         return {'can_interface': 'socketcan', 'can_channel': 'vcan0', 'can_bitrate': 500000}
-    return {'can_interface': 'udp_multicast', 'can_channel': can_channel,
+    return {'can_interface': 'wmds_multicast', 'can_channel': can_channel,
             'can_bitrate': 500000}
 
 

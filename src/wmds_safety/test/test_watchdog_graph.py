@@ -1,6 +1,6 @@
 """The watchdog with the real nodes: the plant (relay module, inverters, base) and others.
 
-Each test starts the real processes it needs over DDS and one udp_multicast bus;
+Each test starts the real processes it needs over DDS and one wmds_multicast bus;
 the plant emulates the relay module and the brake, so "the relay opens" is read
 from the plant's own status (/diagnostics values) and from /safety/relay_closed.
 The probe supplies only test inputs (a /motion_control/wheel_cmd stream where

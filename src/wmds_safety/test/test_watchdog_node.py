@@ -303,7 +303,7 @@ def test_relay_feedback_mismatch(rig: Rig) -> None:
     from wmds_common.canbus import open_bus
     rig.start()
     rig.arm()
-    with open_bus({'can_interface': 'udp_multicast', 'can_channel': rig.channel,
+    with open_bus({'can_interface': 'wmds_multicast', 'can_channel': rig.channel,
                    'can_bitrate': 500000}) as bus:
         bus.send(can.Message(arbitration_id=0x0F0, is_extended_id=False, data=b'\x00'))
     # the module opened on that stray open command; the watchdog never asked for it

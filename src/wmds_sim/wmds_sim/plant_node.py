@@ -184,7 +184,8 @@ class PlantNode(WmdsNode):
         self._max_steps = max(1, int(round(self.params['max_catch_up'] / self.dt)))
         ids = {inv.rx_id for inv in self.cfg.inverters} | {self.cfg.relay_keepalive_id}
         try:
-            self.bus = open_bus(self.params)
+            self.bus = open_bus(self.params, can_filters=[
+                {'can_id': i, 'can_mask': 0x7FF, 'extended': False} for i in sorted(ids)])
         except can.CanInitializationError as exc:
             raise ConfigError([f'CAN bus {describe_bus(self.params)} refused: {exc}']) from exc
         self._rx = _FrameReader(self.bus, ids)

@@ -17,11 +17,13 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
-from wmds_common.executor import StreamExecutor
+from wmds_common.executor import SampledCallbackGroup, SampledSubscription, StreamExecutor
 from wmds_common.node import make_executor
 
 #: Deeper than the 300 messages of the delivery test on every endpoint, so that
@@ -164,3 +166,90 @@ def test_make_executor_follows_the_environment(monkeypatch: pytest.MonkeyPatch,
         assert isinstance(make_executor(context), StreamExecutor)
     finally:
         rclpy.shutdown(context=context)
+
+
+class _Sampled:
+    """A node with one sampled subscription and one ordinary one, on its own context."""
+
+    def __init__(self, domain_id: int, depth: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('sampled_subject', context=self.context)
+        self.dispatched = 0
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        raw = self.node.create_subscription(Header, 'sampled', self._never, qos,
+                                            callback_group=SampledCallbackGroup())
+        self.sampled = SampledSubscription(raw)
+        self.pings: list[int] = []
+        self.node.create_subscription(Header, 'ping', lambda m: self.pings.append(1),
+                                      LOSSLESS_QOS)
+
+    def _never(self, msg: Header) -> None:
+        self.dispatched += 1
+
+    def close(self) -> None:
+        rclpy.shutdown(context=self.context)
+        self.node.destroy_node()
+
+
+def _publish(probe: Any, subject: _Sampled, topic: str, count: int) -> Any:
+    pub = probe.publisher(topic, Header, LOSSLESS_QOS)
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, timeout=20.0)
+    for i in range(count):
+        pub.publish(Header(frame_id=str(i)))
+    # reliable: acknowledged means in the subscription's history
+    assert pub.wait_for_all_acked(Duration(seconds=20)), f'{topic}: not acknowledged'
+    return pub
+
+
+def test_a_sampled_subscription_wakes_no_executor_and_keeps_its_messages(
+        ros_domain: int, probe: Any) -> None:
+    subject = _Sampled(ros_domain, depth=50)
+    try:
+        _publish(probe, subject, 'sampled', 30)
+        # the stock path (StreamExecutor's service turn) neither runs nor waits on it:
+        # with the messages queued, a stock wait with nothing else ready times out
+        stock = SingleThreadedExecutor(context=subject.context)
+        stock.add_node(subject.node)
+        with pytest.raises(TimeoutException):
+            next(stock._wait_for_ready_callbacks(timeout_sec=0.2))  # noqa: SLF001
+        stock.remove_node(subject.node)
+        stock.shutdown(timeout_sec=1.0)
+        executor = StreamExecutor(context=subject.context)
+        executor.add_node(subject.node)
+        executor._service_turn()  # noqa: SLF001 - what spin_once runs every 0.2 s
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.05)
+        # five spins, five returns from the wait: their time-outs, not 30 messages
+        assert executor.wakeups <= 5 and subject.dispatched == 0
+        assert subject.dispatched == 0
+        taken = subject.sampled.take_all()
+        assert [int(m.frame_id) for m, _ in taken] == list(range(30))
+        assert all(stamp > 0 for _, stamp in taken)   # the middleware's receive time
+        assert subject.sampled.overflows == 0 and subject.sampled.take_all() == []
+        # an ordinary subscription beside it is still served by the executor
+        _publish(probe, subject, 'ping', 3)
+        probe.wait_for(lambda: (executor.spin_once(timeout_sec=0.05)
+                                or len(subject.pings) >= 3), timeout=20.0)
+        assert len(subject.pings) == 3
+        executor.shutdown(timeout_sec=1.0)
+    finally:
+        subject.close()
+
+
+def test_take_latest_gives_the_newest_and_a_full_history_counts_as_overflow(
+        ros_domain: int, probe: Any) -> None:
+    subject = _Sampled(ros_domain, depth=10)
+    try:
+        assert subject.sampled.take_latest() is None
+        _publish(probe, subject, 'sampled', 25)
+        newest = subject.sampled.take_latest()
+        assert newest is not None and newest[0].frame_id == '24'
+        assert subject.sampled.take_latest() is None
+        _publish(probe, subject, 'sampled', 25)
+        kept = subject.sampled.take_all()
+        # KEEP_LAST 10: the newest ten, in order, and the overflow is counted
+        assert [int(m.frame_id) for m, _ in kept] == list(range(15, 25))
+        assert subject.sampled.overflows == 1
+    finally:
+        subject.close()

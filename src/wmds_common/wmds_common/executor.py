@@ -17,6 +17,17 @@ what remains (QoS-event handlers, the node's guard conditions, clients; their
 latency grows to at most ``service_period``). A node sees rclpy's public API
 only; the executor uses the wait-set calls the stock executor itself makes.
 
+A *sampled* subscription (:class:`SampledSubscription`, made by
+:meth:`wmds_common.node.WmdsNode.create_sampled_subscription`) is a real rclpy
+subscription that no executor waits on: its callback group
+(:class:`SampledCallbackGroup`) never lets an executor run it, so neither this
+executor's wait set nor the stock path's holds it, and its messages stay queued in
+the subscription (its QoS history) until the node takes them in its own working
+callback, the newest one (:meth:`SampledSubscription.take_latest`) or all of them in
+order (:meth:`SampledSubscription.take_all`). An input that is only needed when the
+working callback runs then costs no wake-up of its own (some 200-400 us of CPU each
+on this project's machines).
+
 The cheap path assumes what every WMDS node does: one node, the default callback
 group, plain (not ``async``) callbacks, and entities created in the constructor
 (an entity created or destroyed later is picked up, because the wait set is rebuilt
@@ -26,13 +37,109 @@ when the node's entity lists change).
 from __future__ import annotations
 
 import time
+from typing import Any
 
+from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, ShutdownException, \
     SingleThreadedExecutor, TimeoutException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
-__all__ = ['StreamExecutor']
+__all__ = ['SampledCallbackGroup', 'SampledSubscription', 'StreamExecutor']
+
+
+class SampledCallbackGroup(CallbackGroup):
+    """The callback group of sampled subscriptions: no executor ever runs its entities.
+
+    rclpy's executors wait only on entities whose group's :meth:`can_execute` is
+    true, so a subscription in this group is never in a wait set: its messages wake
+    nobody, and the stock executor can neither dispatch it nor spin on it (nor on
+    its QoS-event handlers, which are in the same group).
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: the node takes the messages itself."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to end (nothing begins)."""
+
+
+class SampledSubscription:
+    """A subscription the node takes from itself (see the module docstring).
+
+    Parameters
+    ----------
+    subscription
+        The rclpy subscription, in a :class:`SampledCallbackGroup`.
+
+    Attributes
+    ----------
+    depth : int
+        Its QoS history depth: the messages it holds between two takes.
+    taken : int
+        Messages taken so far.
+    overflows : int
+        Calls of :meth:`take_all` that found the history full: messages may have
+        been lost (KEEP_LAST drops the oldest) since the call before.
+    """
+
+    def __init__(self, subscription: Subscription) -> None:
+        self.subscription = subscription
+        self.topic = subscription.topic_name
+        self.depth = max(1, int(subscription.qos_profile.depth))
+        self.taken = 0
+        self.overflows = 0
+        self._handle = subscription.handle
+        self._msg_type = subscription.msg_type
+
+    def _take(self) -> tuple[Any, int] | None:
+        """One message and its receive time [ns, system clock], or None."""
+        taken = self._handle.take_message(self._msg_type, False)
+        if taken is None:
+            return None
+        msg, info = taken
+        self.taken += 1
+        received = info.get('received_timestamp') if info else None
+        return msg, int(received) if received else time.time_ns()
+
+    def take_latest(self) -> tuple[Any, int] | None:
+        """Take everything queued; return the newest message and its receive time [ns].
+
+        None when nothing arrived since the last take. The receive time is the
+        middleware's (the system clock, as the node's ROS clock without simulated
+        time), not the time of the take.
+        """
+        newest = None
+        for _ in range(self.depth + 1):
+            taken = self._take()
+            if taken is None:
+                break
+            newest = taken
+            if self.depth == 1:
+                break
+        return newest
+
+    def take_all(self) -> list[tuple[Any, int]]:
+        """Take every queued message, oldest first, each with its receive time [ns].
+
+        A history found full counts as an overflow (:attr:`overflows`). At most
+        twice the depth is taken in one call, so that a publisher faster than the
+        take cannot hold the caller; the rest waits for the next call.
+        """
+        out = []
+        for _ in range(2 * self.depth):
+            taken = self._take()
+            if taken is None:
+                break
+            out.append(taken)
+        if len(out) >= self.depth:
+            self.overflows += 1
+        return out
 
 
 class StreamExecutor(SingleThreadedExecutor):
@@ -56,11 +163,15 @@ class StreamExecutor(SingleThreadedExecutor):
         self._fast_subs: list = []
         self._fast_timers: list = []
         self._fast_services: list = []
+        #: Returns from the wait (a wake-up, or the service turn's end of wait).
+        self.wakeups = 0
 
     def _fast_entities(self) -> None:
         """Rebuild the wait set when the subscriptions, timers or services changed."""
         nodes = self.get_nodes()
-        subs = [s for n in nodes for s in n.subscriptions]
+        # sampled subscriptions are the node's to take: never in the wait set
+        subs = [s for n in nodes for s in n.subscriptions
+                if not isinstance(s.callback_group, SampledCallbackGroup)]
         timers = [t for n in nodes for t in n.timers]
         services = [s for n in nodes for s in n.services]
         key = (tuple(map(id, subs)), tuple(map(id, timers)), tuple(map(id, services)))
@@ -119,6 +230,7 @@ class StreamExecutor(SingleThreadedExecutor):
         wait_set.add_guard_condition(self._sigint_gc.handle)
         with self._context.handle:
             wait_set.wait(int(budget * 1e9))
+        self.wakeups += 1
         if self._is_shutdown:
             raise ShutdownException()
         if not self._context.ok():

@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable, Sequence
 import gc
 import math
 import os
+import signal
 import sys
 import time
 from typing import Any
@@ -35,12 +36,13 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from rclpy.timer import Timer
 from std_msgs.msg import Header
 
 from .clockstep import ClockStepWaker
 from .core.params import ConfigError, ParamSpec, validate_value, validate_values
-from .executor import StreamExecutor
+from .executor import SampledCallbackGroup, SampledSubscription, StreamExecutor
 from .realtime import apply_sched_priority
 from .topics import DIAGNOSTICS, HEARTBEAT, STREAM_QOS
 
@@ -251,6 +253,11 @@ def _plain(value: Any) -> Any:
     return list(value) if isinstance(value, array.array) else value
 
 
+def _never_called(msg: Any) -> None:
+    """The callback of a sampled subscription (no executor runs it)."""
+    raise AssertionError('a sampled subscription was dispatched by an executor')
+
+
 #: Parameters every node has.
 NODE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('sched_priority', 'int',
@@ -279,6 +286,7 @@ class WmdsNode(Node):
 
     def __init__(self, name: str, specs: Sequence[ParamSpec], **kwargs: Any) -> None:
         self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self._sampled_group: SampledCallbackGroup | None = None
         super().__init__(name, **kwargs)
         specs = tuple(specs) + tuple(s for s in NODE_SPECS if s not in specs)
         self.specs = {spec.name: spec for spec in specs}
@@ -304,6 +312,24 @@ class WmdsNode(Node):
         """
         return super().create_timer(timer_period_sec, callback, callback_group,
                                     self._steady_clock if clock is None else clock, autostart)
+
+    def create_sampled_subscription(self, msg_type: type, topic: str,
+                                    qos_profile: QoSProfile | int) -> SampledSubscription:
+        """Subscribe without a callback: the node takes the messages when it needs them.
+
+        A real subscription (matched, counted in the graph, its history the QoS
+        ``depth``) that no executor waits on: its messages cost no wake-up. Take
+        them in the working callback with
+        :meth:`~wmds_common.executor.SampledSubscription.take_latest` (an input of
+        which only the newest counts: depth 1) or
+        :meth:`~wmds_common.executor.SampledSubscription.take_all` (every message,
+        in order: a depth that holds what arrives between two takes, with margin).
+        """
+        if self._sampled_group is None:
+            self._sampled_group = SampledCallbackGroup()
+        sub = self.create_subscription(msg_type, topic, _never_called, qos_profile,
+                                       callback_group=self._sampled_group)
+        return SampledSubscription(sub)
 
     def refuse_parameter_change(self, spec: ParamSpec, value: Any) -> str:
         """Return a reason to refuse a change at run time, or ``''`` to accept it."""
@@ -358,14 +384,47 @@ def make_executor(context: Context | None = None) -> SingleThreadedExecutor:
     return StreamExecutor(context=context)
 
 
+class _StopSignals:
+    """Python's handlers for SIGINT and SIGTERM: record the signal, raise nothing.
+
+    Installed before ``rclpy.init``, whose own handlers (they shut the context down
+    and wake the executor: the spin ends with ExternalShutdownException) call
+    these after their work. Python's default SIGINT handler raised
+    KeyboardInterrupt wherever the main thread was: inside ``take_message`` while
+    it built a message in Python, that came out as ``RuntimeError: Unable to
+    convert call argument '0' to Python object``, a traceback and exit code 1.
+    """
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self.received = signum
+
+    @staticmethod
+    def ignore() -> None:
+        """Ignore both from now on: the node is down, the process only exits.
+
+        Python gives the signals their default action back when it finalizes
+        (``SIG_DFL``: death by the signal, exit code -2 or -15), before the
+        middleware's own clean-up at exit, unless they are ignored.
+        """
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
              name: str = 'wmds') -> int:
     """Run one node until SIGINT/SIGTERM; return the process exit code.
 
-    0 after a clean stop, 2 when the configuration was refused (each problem is
+    0 after a clean stop (SIGINT or SIGTERM, whenever it comes after the start;
+    :class:`_StopSignals`), 2 when the configuration was refused (each problem is
     logged with the parameter, value and rule). Any other exception propagates
     (a crash, exit code 1, that the watchdog sees as a lost heartbeat).
     """
+    stop = _StopSignals()
     rclpy.init(args=args)
     node: WmdsNode | None = None
     code = 0
@@ -390,13 +449,16 @@ def run_node(factory: Callable[[], WmdsNode], args: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok() and stop.received is None:
             raise
         # SIGINT/SIGTERM shut the context down while a callback was still publishing
-        # (RCLError 'publisher's context is invalid'): that is a clean stop, not a crash
+        # (RCLError 'publisher's context is invalid'): that is a clean stop, not a crash.
+        # rclpy shuts the context down from a thread of its own, a moment after the
+        # signal: hence the signal's own record.
     finally:
         if node is not None:
             node.shutdown()
         rclpy.try_shutdown()
+        stop.ignore()
     sys.stdout.flush()
     return code

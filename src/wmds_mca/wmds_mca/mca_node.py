@@ -16,7 +16,9 @@ Parameters (:data:`~wmds_mca.core.mca.MCA_NODE_SPECS`, all read-only)
     (exit code 2, the message names the parameter, its value and the rule).
 Subscriptions
     /vehicle/imu (sensor_msgs/Imu): the motion cue input, the working loop.
-    /wmds/odom (nav_msgs/Odometry): measured base state for the washout.
+    /wmds/odom (nav_msgs/Odometry): measured base state for the washout; sampled
+    (no callback): the newest is taken at each /vehicle/imu sample, its age
+    counted from its receipt (the middleware's receive time).
 Publications
     /mca/accel_ref (geometry_msgs/AccelStamped, ``base_link``): linear x, y =
     a_DS,ref [m/s²], angular z = ψ̈_DS,ref [rad/s²].
@@ -91,8 +93,10 @@ class McaNode(WmdsNode):
                                                 topics.STREAM_QOS)
         self._tilt_pub = self.create_publisher(Vector3Stamped, topics.TILT, topics.STREAM_QOS)
         self.create_subscription(Imu, topics.VEHICLE_IMU, self._on_imu, topics.STREAM_QOS)
-        # every input sample feeds the filters; of the base's state only the newest counts
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.LATEST_QOS)
+        # every input sample feeds the filters; of the base's state only the newest counts,
+        # and only when an input sample comes: taken then (sampled, no wake-up of its own)
+        self._odom_sub = self.create_sampled_subscription(Odometry, topics.ODOM,
+                                                          topics.LATEST_QOS)
         for key, value in self._count.items():
             self.health.set_value(key, value)
         self.health.set_value('bypass', str(self._bypass).lower())
@@ -105,7 +109,13 @@ class McaNode(WmdsNode):
             f'step {mp.dt * 1e3:g} ms, odom_timeout {self._odom_timeout * 1e3:g} ms')
 
     # --- inputs -------------------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+    def _take_odom(self) -> None:
+        """Take the newest /wmds/odom, if one came since the last sample."""
+        taken = self._odom_sub.take_latest()
+        if taken is not None:
+            self._on_odom(*taken)
+
+    def _on_odom(self, msg: Odometry, received_ns: int) -> None:
         pose, twist = msg.pose.pose, msg.twist.twist
         yaw = quaternion_yaw(pose.orientation)
         values = (pose.position.x, pose.position.y, yaw, twist.linear.x, twist.linear.y)
@@ -115,7 +125,7 @@ class McaNode(WmdsNode):
             return
         self.health.clear('bad_odom')
         self._base = BaseState(*values)
-        self._odom_rx_ns = self.get_clock().now().nanoseconds
+        self._odom_rx_ns = received_ns
 
     def _check_odom(self, now_ns: int) -> None:
         if self._odom_rx_ns is None:
@@ -149,6 +159,7 @@ class McaNode(WmdsNode):
 
     # --- the working loop ---------------------------------------------------------------
     def _on_imu(self, msg: Imu) -> None:
+        self._take_odom()
         now_ns = self.get_clock().now().nanoseconds
         stamp = stamp_seconds(msg.header.stamp)
         a_x = msg.linear_acceleration.x

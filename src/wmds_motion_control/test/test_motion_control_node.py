@@ -299,8 +299,15 @@ def test_a_late_node_acts_on_the_newest_demand_not_on_a_backlog(
         count = len(cmds)
     finally:
         os.kill(node.pid, signal.SIGCONT)
-    assert probe.wait_for(lambda: len(cmds) > count, 20.0), node.output()
-    first = stamp_seconds(cmds[count].header.stamp)
+    # The demand the node was working on when it was stopped (sent before the pause)
+    # may still come out first: it is not a backlog. The first command for a demand
+    # sent during the pause is the one that tells.
+    def first_of_the_pause() -> float | None:
+        stamps = [stamp_seconds(c.header.stamp) for c in cmds[count:]]
+        return next((t for t in stamps if t >= paused[0]), None)
+
+    assert probe.wait_for(first_of_the_pause, 20.0), node.output()
+    first = first_of_the_pause()
     assert first in paused[-3:], (
         f'first command after the pause carries demand {paused.index(first) + 1} of the '
         f'{len(paused)} sent during it' if first in paused else f'stamp {first} not sent')

@@ -23,6 +23,8 @@ Subscriptions
   working loop (one controller step, one command, the heartbeat).
 - /wmds/odom (nav_msgs/Odometry): velocity in `base_link`, yaw rate, yaw.
 - /wmds/imu (sensor_msgs/Imu): accelerations and yaw rate (closed loop).
+  Both are sampled (no callback, no wake-up of their own): the newest of each is
+  taken at every /mca/accel_ref; their age is judged from their stamps.
 - /safety/stop (std_msgs/Bool, latched): true while not ARMED; the PI
   integrators stay reset while it is true.
 
@@ -100,11 +102,13 @@ class MotionControlNode(WmdsNode):
         self._effort = [0.0] * 6
         self._pub = self.create_publisher(JointState, topics.WHEEL_CMD, topics.STREAM_QOS)
         # The newest reference and state win (topics.LATEST_QOS): late, the node acts on
-        # the present, not on a backlog.
+        # the present, not on a backlog. The state is sampled: taken at each reference,
+        # with no wake-up of its own.
         self.create_subscription(AccelStamped, topics.ACCEL_REF, self._on_accel_ref,
                                  topics.LATEST_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.LATEST_QOS)
-        self.create_subscription(Imu, topics.IMU, self._on_imu, topics.LATEST_QOS)
+        self._odom_sub = self.create_sampled_subscription(Odometry, topics.ODOM,
+                                                          topics.LATEST_QOS)
+        self._imu_sub = self.create_sampled_subscription(Imu, topics.IMU, topics.LATEST_QOS)
         self.create_subscription(Bool, topics.SAFETY_STOP, self._on_stop, topics.LATCHED_QOS)
         self.health.set_value('setup', self.config.setup.value)
         self.health.set_value('stopped', 'true (no /safety/stop yet)')
@@ -160,6 +164,15 @@ class MotionControlNode(WmdsNode):
             self.controller.reset_integrators()
         self.health.set_value('stopped', str(self._stopped).lower())
 
+    def _take_state(self) -> None:
+        """Take the newest /wmds/odom and /wmds/imu that came since the last reference."""
+        taken = self._odom_sub.take_latest()
+        if taken is not None:
+            self._on_odom(taken[0])
+        taken = self._imu_sub.take_latest()
+        if taken is not None:
+            self._on_imu(taken[0])
+
     def _on_odom(self, msg: Odometry) -> None:
         t = stamp_seconds(msg.header.stamp)
         tw = msg.twist.twist
@@ -207,6 +220,7 @@ class MotionControlNode(WmdsNode):
     # --- the working loop ---------------------------------------------------------------
     def _on_accel_ref(self, msg: AccelStamped) -> None:
         self.health.beat()
+        self._take_state()
         t = stamp_seconds(msg.header.stamp)
         ref = (msg.accel.linear.x, msg.accel.linear.y, msg.accel.angular.z)
         if not all(math.isfinite(v) for v in ref):

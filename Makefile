@@ -46,12 +46,13 @@ net:
 	  ip route replace 239.74.0.0/16 dev lo 2>/dev/null || echo "warning: could not route 239.74.0.0/16 to lo"; \
 	else echo "note: not root, the simulated CAN bus uses the default multicast route"; fi
 
-# The socketcan/vcan0 run first (a QEMU guest here, about 3 minutes, 480 s at most; a
-# failing guest fails make test, VCAN_VM_STRICT=0 makes it a banner only), then the
-# suite, so that pytest's summary closes the output. The guest's output goes through a
-# pipe: QEMU opens its stdout chardev with O_TRUNC, which would empty a log file.
+# The socketcan/vcan0 run first (a QEMU guest here; its limit, VCAN_VM_TIMEOUT, and each
+# case's are set in the script from measured runs; a failing guest fails make test,
+# VCAN_VM_STRICT=0 makes it a banner only), then the suite, so that pytest's summary
+# closes the output. The guest's output goes through a pipe: QEMU opens its stdout
+# chardev with O_TRUNC, which would empty a log file.
 test: setup
-	@set -o pipefail; VENV=$(VENV) VCAN_VM_TIMEOUT=$${VCAN_VM_TIMEOUT:-480} \
+	@set -o pipefail; VENV=$(VENV) \
 	  bash scripts/vcan_vm_test.sh 2>&1 | cat; vm=$$?; \
 	  $(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	  [ $$vm = 0 ] || [ $$rc != 0 ] || rc=1; exit $$rc

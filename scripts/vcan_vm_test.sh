@@ -19,7 +19,8 @@
 # system libraries stay on 9p, and the checkout is byte-compiled here first.
 #
 # Environment: VENV (default .venv), VCAN_TEST_SELECTION (pytest arguments),
-# VCAN_VM_TIMEOUT (seconds, default 1200), VCAN_VM_TIMEOUT_SCALE (factor on the tests'
+# VCAN_VM_TIMEOUT (seconds, default: see VM_TIMEOUT below), VCAN_CASE_TIMEOUT (seconds a
+# case may take in the guest), VCAN_VM_TIMEOUT_SCALE (factor on the tests'
 # waits and on the bridge's rates and time-outs in the guest, default 10: the guest runs
 # some 25 times slower than the host), VCAN_VM_STRICT=0 (a failing guest only prints
 # a banner, as before this run was seen green), VCAN_VM_CACHE (the image's folder).
@@ -27,9 +28,20 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${VENV:-$ROOT/.venv}"
-# Every socketcan case of the bridge tests (the vcan0 down/up one runs only here: root).
-SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py -k socketcan}"
+# The two socketcan cases that prove what only socketcan/vcan0 can: the start-up, enable,
+# setpoint, stop and shutdown sequences over a real SocketCAN socket, and vcan0 taken
+# down and up (root: it runs nowhere else). The other socketcan cases (silent inverter,
+# stale command) test the bridge's logic, the same on either bus: they run on
+# udp_multicast on the host in every suite run, and in the guest with
+# VCAN_TEST_SELECTION="src/wmds_drive_can/test/test_can_bridge_node.py -k socketcan".
+SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py -k \
+'socketcan and (startup_enable or bus_down_and_up)'}"
+# The guest's limit [s]: twice the slowest whole guest run measured here (README.md,
+# "The vcan guest": cold caches, the machine shared), so that a slow day still fits.
 VM_TIMEOUT="${VCAN_VM_TIMEOUT:-1200}"
+# Each case's limit in the guest [s] (pytest-timeout): a case that hangs fails by itself,
+# named, and the other case still runs, well inside VM_TIMEOUT.
+CASE_TIMEOUT="${VCAN_CASE_TIMEOUT:-600}"
 VIRTME_NG="virtme-ng==1.42"
 APT_PACKAGES=(qemu-system-x86 linux-image-amd64 busybox-static)
 
@@ -45,9 +57,9 @@ skip_loudly() {
 # The environment of the test run, inside the guest or here.
 TEST_ENV="AMENT_PREFIX_PATH=$VENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST PYTHONUNBUFFERED=1 \
 RCUTILS_COLORIZED_OUTPUT=0 MPLBACKEND=Agg PATH=$VENV/bin:/usr/sbin:/usr/bin:/sbin:/bin"
-test_cmd() {  # $1: factor stretching the tests' waits, $2: more VAR=value
-  echo "cd $ROOT && env $TEST_ENV WMDS_TEST_TIMEOUT_SCALE=$1 ${2:-} $VENV/bin/python -m pytest \
--p no:cacheprovider -q $SELECTION"
+test_cmd() {  # $1: factor stretching the tests' waits, $2: more VAR=value, $3: case limit
+  echo "cd $ROOT && env $TEST_ENV WMDS_TEST_TIMEOUT_SCALE=$1 WMDS_ANNOUNCE_CASES=1 ${2:-} \
+$VENV/bin/python -m pytest -p no:cacheprovider -q --timeout=${3:-$CASE_TIMEOUT} $SELECTION"
 }
 
 # 1. A kernel with vcan: run here.
@@ -120,6 +132,15 @@ fi
 say "prepared in $(( $(date +%s) - prep_start )) s (byte code, $IMAGE)"
 
 # 4. The guest: the image over the virtualenv's and Python's paths, vcan0 up, the tests.
+# The stretch follows the guest's speed: VCAN_VM_TIMEOUT_SCALE (default 10) on a guest
+# ready (booted, image mounted) in READY_REF s, proportionally more on a slower one (a
+# machine shared with other work: a guest given a third of a core failed three of four
+# cases at x10), and each case's limit with it.
+BASE_SCALE="${VCAN_VM_TIMEOUT_SCALE:-10}"
+READY_REF=45
+# At most x16: beyond it the stretched enable time-outs (0.3 s x 16 = 4.8 s) pass the
+# bridge's upper bound of 5 s and it refuses its configuration.
+MAX_SCALE=16
 # In the guest only --rwdir and /tmp are writable: ROS logs and HOME go to /tmp.
 # Each phase prints the guest's uptime, for the timing in the README.
 GUEST="up() { echo \"vcan_vm_test: guest \$1 at \$(cut -d' ' -f1 /proc/uptime) s\"; }; up booted \
@@ -129,20 +150,49 @@ GUEST="up() { echo \"vcan_vm_test: guest \$1 at \$(cut -d' ' -f1 /proc/uptime) s
 && mount --bind /tmp/wmds_python/venv $VENV && mount --bind /tmp/wmds_python/py $PYHOME \
 && modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \
 && ip link set lo up && up 'image mounted, vcan0 up' \
-&& $(test_cmd "${VCAN_VM_TIMEOUT_SCALE:-10}" "HOME=/tmp ROS_LOG_DIR=/tmp/wmds_ros_log") \
+&& ready=\$(cut -d' ' -f1 /proc/uptime) \
+&& scale=\$(awk -v t=\$ready -v s=$BASE_SCALE -v r=$READY_REF \
+  -v m=$MAX_SCALE 'BEGIN { x = s * t / r; if (x < s) x = s; if (x > m) x = m; \
+  printf \"%d\", x + 0.999 }') \
+&& case_timeout=\$(( $CASE_TIMEOUT * scale / $BASE_SCALE )) \
+&& echo \"vcan_vm_test: guest ready at \$ready s (quiet: about $READY_REF s): waits, rates and \
+time-outs stretched x\$scale, each case \$case_timeout s at most\" \
+&& $(test_cmd '$scale' "HOME=/tmp ROS_LOG_DIR=/tmp/wmds_ros_log" '$case_timeout') \
 --durations=0; rc=\$?; up 'tests done'; exit \$rc"
 say "booting $KERNEL in QEMU (software emulation, 2 CPUs, 2 GiB) for: pytest $SELECTION"
+say "limits: the guest $VM_TIMEOUT s (VCAN_VM_TIMEOUT), each case $CASE_TIMEOUT s (VCAN_CASE_TIMEOUT)"
+# The limits assume the guest gets this machine's CPUs: say so when real-time processes
+# (nodes at SCHED_FIFO, e.g. left by an earlier run) would starve it.
+rt="$(ps -eo pid=,cls=,args= | awk '($2 == "FF" || $2 == "RR") && $3 !~ /^\[/ {print $1 " " $3 " " $4}')"
+if [ -n "$rt" ]; then
+  say "WARNING: $(echo "$rt" | wc -l) real-time processes run here and will starve the guest:"
+  echo "$rt" | head -n 10 | sed 's/^/vcan_vm_test:   /'
+fi
+cpu_ticks() { awk '{print $14 + $15 + $16 + $17}' /proc/$$/stat; }   # own + waited children
+ticks0=$(cpu_ticks)
 start=$(date +%s)
+LOG="$CACHE/guest.log"
 set +e
 # virtme-ng calls virtme-run from its own bin folder: keep it on PATH. The guest eats
-# both cores: it runs niced, so that whatever else runs here keeps its share.
+# both cores: it runs niced, so that whatever else runs here keeps its share. Its
+# output goes through a pipe (QEMU opens a file chardev with O_TRUNC) into the log too,
+# which names the case that was running if the guest is stopped.
 PATH="$VENV/bin:$PATH" timeout "$VM_TIMEOUT" nice -n 10 "$VENV/bin/vng" --run "$KERNEL" \
   --disable-kvm --force-9p --memory 2G --cpus 2 --rwdir "$ROOT" --disk "$IMAGE" \
-  --exec "$GUEST" </dev/null
-code=$?
+  --exec "$GUEST" </dev/null 2>&1 | tee "$LOG"
+code=${PIPESTATUS[0]}
 set -e
-say "guest exited with $code after $(( $(date +%s) - start )) s"
-[ "$code" = 124 ] && say "the guest was stopped after VCAN_VM_TIMEOUT = $VM_TIMEOUT s"
+cpu=$(( ($(cpu_ticks) - ticks0) / $(getconf CLK_TCK) ))
+say "guest exited with $code after $(( $(date +%s) - start )) s ($cpu CPU-seconds of QEMU)"
+if [ "$code" = 124 ]; then
+  say "the guest was stopped after VCAN_VM_TIMEOUT = $VM_TIMEOUT s"
+  last="$(grep -a 'vcan_vm_test: case \(START\|END\)\|vcan_vm_test: guest ' "$LOG" | tail -n 1)"
+  case "$last" in
+    *"case START "*) say "it was running ${last#*case START } (guest uptime) when it was stopped" ;;
+    *"case END "*) say "its last case had ended (${last#*case END }): stopped in pytest's shutdown" ;;
+    *) say "no case had started: the last phase was: ${last:-none (no output from the guest)}" ;;
+  esac
+fi
 if [ "$code" != 0 ] && [ "${VCAN_VM_STRICT:-1}" = 0 ]; then
   echo "################################################################################"
   echo "# vcan_vm_test: the socketcan/vcan0 run in the VM FAILED (exit $code): see above."

@@ -4,8 +4,9 @@ Arming, enabling, the bridge's cyclic feedback requests, 200 Hz torque and
 position setpoints that vary, a CAN time-out and finally the relay dropping onto
 the pads. :func:`reference_run` returns what the run produced: every frame sent
 (as a digest and a count) and the true state every 100 ms. ``reference_golden.json``
-holds this from the plant's code before its steps were made cheaper
-(``python sim_reference.py`` writes it again).
+holds this from the plant's code before its steps were made cheaper (commit
+78caee2; ``python sim_reference.py`` writes it again, run with that code first on
+``PYTHONPATH``: written from the code under test it would check nothing).
 """
 
 from __future__ import annotations

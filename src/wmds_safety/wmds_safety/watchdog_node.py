@@ -62,8 +62,14 @@ STATE_MIN_INTERVAL = 0.05
 GRAPH_PERIOD = 0.2
 
 #: Inputs are taken best-effort so that any publisher QoS matches (staleness is
-#: detected by the watchdog itself).
-INPUT_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT,
+#: detected by the watchdog itself). They are sampled (no callback, no wake-up per
+#: message): the loop takes every message queued since its last iteration, in order,
+#: so the history must hold what arrives between two iterations: the heartbeats (the
+#: busiest input, seven nodes at 50 Hz, 350/s) fill 200 in 0.57 s, over 50 loop
+#: periods of 10 ms, and more than a loop late by loop_overrun would have tripped
+#: anyway. A history found full is counted and reported (``input_overflows``).
+INPUT_DEPTH = 200
+INPUT_QOS = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 
 
@@ -89,7 +95,9 @@ class WatchdogNode(WmdsNode):
     Subscriptions
     -------------
     /wmds/heartbeat (std_msgs/Header), /diagnostics, /drive/status
-    (diagnostic_msgs/DiagnosticArray), /wmds/odom (nav_msgs/Odometry).
+    (diagnostic_msgs/DiagnosticArray), /wmds/odom (nav_msgs/Odometry): all
+    sampled, taken in order at the start of each loop iteration (and of each
+    arm/reset request).
 
     Publications
     ------------
@@ -143,12 +151,15 @@ class WatchdogNode(WmdsNode):
         except (RelayDriverError, ValueError) as exc:
             raise ConfigError([f'relay_driver = {self.params["relay_driver"]!r}: {exc}']
                               ) from exc
-        self.create_subscription(Header, topics.HEARTBEAT, self._on_heartbeat, INPUT_QOS)
-        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
-                                 INPUT_QOS)
-        self.create_subscription(DiagnosticArray, topics.DRIVE_STATUS, self._on_drive_status,
-                                 INPUT_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, INPUT_QOS)
+        sampled = self.create_sampled_subscription
+        self._inputs = (
+            (sampled(Header, topics.HEARTBEAT, INPUT_QOS), self._on_heartbeat),
+            (sampled(DiagnosticArray, topics.DIAGNOSTICS, INPUT_QOS), self._on_diagnostics),
+            (sampled(DiagnosticArray, topics.DRIVE_STATUS, INPUT_QOS), self._on_drive_status),
+            (sampled(Odometry, topics.ODOM, INPUT_QOS), self._on_odom),
+        )
+        self._last_take = time.monotonic()
+        self._overflows = 0
         self.create_service(Trigger, topics.SRV_ARM, self._srv_arm)
         self.create_service(Trigger, topics.SRV_TRIP, self._srv_trip)
         self.create_service(Trigger, topics.SRV_RESET, self._srv_reset)
@@ -186,27 +197,54 @@ class WatchdogNode(WmdsNode):
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_heartbeat(self, msg: Header) -> None:
-        stamp = stamp_seconds(msg.stamp)
-        self.supervisor.heartbeats.on_beat(msg.frame_id, time.monotonic(), stamp,
-                                           self._ros_now() - stamp)
+    def _take_inputs(self) -> None:
+        """Take every heartbeat, status and odometry sample that came since the last take.
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        Each is handled in arrival order per topic, at its receipt time: the
+        middleware's receive stamp, on the watchdog's monotonic clock through the
+        ROS clock read now, and bounded to the interval since the previous take (a
+        message taken now arrived within it; a step of the system clock in between
+        cannot move a receipt outside it).
+        """
         t = time.monotonic()
+        ros_now_ns = self.get_clock().now().nanoseconds
+        since = max(0.0, t - self._last_take)
+        self._last_take = t
+        overflowed = []
+        for sub, handle in self._inputs:
+            before = sub.overflows
+            for msg, received_ns in sub.take_all():
+                age = min(max(0.0, (ros_now_ns - received_ns) * 1e-9), since)
+                handle(msg, t - age, ros_now_ns * 1e-9 - age)
+            if sub.overflows != before:
+                overflowed.append(sub.topic)
+        if overflowed:
+            self._overflows += len(overflowed)
+            self.health.set_value('input_overflows', self._overflows)
+            self.health.warn('input_overflow', f'input history full ({INPUT_DEPTH} messages) '
+                             f'on {", ".join(overflowed)}: messages may have been lost '
+                             f'(the loop ran {since * 1e3:.0f} ms after the one before)')
+        else:
+            self.health.clear('input_overflow')
+
+    def _on_heartbeat(self, msg: Header, t: float, ros_t: float) -> None:
+        stamp = stamp_seconds(msg.stamp)
+        self.supervisor.heartbeats.on_beat(msg.frame_id, t, stamp, ros_t - stamp)
+
+    def _on_diagnostics(self, msg: DiagnosticArray, t: float, ros_t: float) -> None:
         for status in msg.status:
             self.supervisor.diagnostics.on_status(status.name, _level(status), status.message, t)
 
-    def _on_drive_status(self, msg: DiagnosticArray) -> None:
-        t = time.monotonic()
+    def _on_drive_status(self, msg: DiagnosticArray, t: float, ros_t: float) -> None:
         for status in msg.status:
             self.supervisor.drive.on_status(status.name, _level(status), status.message, t)
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg: Odometry, t: float, ros_t: float) -> None:
         stamp = stamp_seconds(msg.header.stamp)
         pose = msg.pose.pose
         twist = msg.twist.twist
         self.supervisor.odom.on_odom(OdomSample(
-            t=time.monotonic(), stamp=stamp, delay=self._ros_now() - stamp,
+            t=t, stamp=stamp, delay=ros_t - stamp,
             x=pose.position.x, y=pose.position.y, yaw=quaternion_yaw(pose.orientation),
             vx=twist.linear.x, vy=twist.linear.y, yaw_rate=twist.angular.z))
 
@@ -241,6 +279,7 @@ class WatchdogNode(WmdsNode):
     def _loop(self) -> None:
         t = time.monotonic()
         self.supervisor.loop.on_tick(t)
+        self._take_inputs()
         self._poll_relay(t)
         if t >= self._next_graph:
             self._next_graph = t + GRAPH_PERIOD
@@ -401,6 +440,7 @@ class WatchdogNode(WmdsNode):
     def _checked_transition(self, event: SafetyEvent, verb: str, reached: str,
                             response: Trigger.Response) -> Trigger.Response:
         """Send ``event`` with the supervisor's readiness; refusals go to the response."""
+        self._take_inputs()
         t = time.monotonic()
         findings = self.supervisor.evaluate(t, self.machine.state, self.state_since)
         self.findings = findings

@@ -302,6 +302,7 @@ def test_a_late_node_acts_on_the_newest_demand_not_on_a_backlog(
     # The demand the node was working on when it was stopped (sent before the pause)
     # may still come out first: it is not a backlog. The first command for a demand
     # sent during the pause is the one that tells.
+
     def first_of_the_pause() -> float | None:
         stamps = [stamp_seconds(c.header.stamp) for c in cmds[count:]]
         return next((t for t in stamps if t >= paused[0]), None)

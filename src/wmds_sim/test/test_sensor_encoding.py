@@ -52,8 +52,8 @@ def _former(s: SensorParams, stamp_ns: int, m: Measurement) -> tuple[Odometry, I
 @pytest.mark.parametrize('sensor', [SensorParams(), NOISY], ids=['ideal', 'noisy'])
 @pytest.mark.parametrize('stamp_ns', [0, 1_765_900_000_123_456_789, 999_999_999,
                                       1_000_000_000])
-def test_the_published_bytes_are_the_former_messages(sensor: SensorParams, stamp_ns: int
-                                                      ) -> None:
+def test_the_published_bytes_are_the_former_messages(
+        sensor: SensorParams, stamp_ns: int) -> None:
     enc = SensorEncoders(sensor)
     for k, m in enumerate((Measurement(0.1, 1.0, -2.0, 0.3, 4.0, -0.5, 0.1, 0.5, -0.2),
                            Measurement(7.0, -123.4, 5.5, -7.9, 0.0, 1e-9, -2.5, -9.0, 3.0),

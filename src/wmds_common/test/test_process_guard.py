@@ -19,7 +19,8 @@ from wmds_common.testing import ProcessGuard
 
 
 def pytest_configure(config):
-    config.pluginmanager.register(ProcessGuard(grace=1.0), 'wmds-process-guard')
+    config.pluginmanager.register(ProcessGuard(grace=1.0, hard_margin=2.0),
+                                  'wmds-process-guard')
 """
 
 #: A stand-in node: named like one (the guard names processes by executable), sleeps,
@@ -155,3 +156,24 @@ def test_the_reaper_kills_what_a_dead_pytest_left(tmp_path: Path) -> None:
     (pid,) = _pids(tmp_path, 'orphan')
     assert result.returncode == 3, result.stdout + result.stderr
     assert _gone(pid), f'pid {pid} still runs after its pytest died'
+
+
+def test_a_test_stuck_where_pytest_timeout_cannot_reach_is_ended(tmp_path: Path) -> None:
+    # SIGALRM blocked: pytest-timeout's signal never arrives, as when the main thread
+    # is stuck in C. The hard time-out (1 s + 2 s) dumps the stacks and ends the run;
+    # the reaper kills the node the test had started.
+    result = _run(tmp_path, """
+        import signal, time
+        import pytest
+
+        @pytest.mark.timeout(1)
+        def test_stuck():
+            start('stuck')
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            time.sleep(120)
+    """)
+    out = result.stdout + result.stderr
+    (pid,) = _pids(tmp_path, 'stuck')
+    assert result.returncode == 1, out
+    assert 'Timeout (0:00:03)!' in out and 'in test_stuck' in out, out
+    assert _gone(pid), f'pid {pid} still runs after its pytest was ended'

@@ -402,16 +402,21 @@ class ProcessGuard:
     #: Seconds after a test's pytest-timeout when the hard time-out ends the run.
     HARD_MARGIN = 120.0
 
-    def __init__(self, grace: float = 5.0) -> None:
+    def __init__(self, grace: float = 5.0, hard_margin: float | None = None) -> None:
         self.grace = grace
+        self.hard_margin = self.HARD_MARGIN if hard_margin is None else hard_margin
         self.token = f'{os.getpid()}-{time.time_ns()}'
         self._reported: set[tuple[int, int]] = set()
         self._before: set[tuple[int, int]] = set()
         self._reaper: subprocess.Popen[bytes] | None = None
+        self._stderr = 2
 
     # -- session
     def pytest_configure(self, config: Any) -> None:
         """Start the reaper; mark this run's processes from now on."""
+        # pytest's capture takes fd 2 over during tests: the hard time-out's stacks go
+        # to the terminal's stderr, kept here (as pytest's own faulthandler plugin does).
+        self._stderr = os.dup(2)
         clean = {k: v for k, v in os.environ.items() if k not in (SESSION_ENV, OWNER_ENV)}
         self._reaper = subprocess.Popen(
             [sys.executable, '-I', '-S', '-c', REAPER, str(os.getpid()), self.token, SESSION_ENV],
@@ -449,7 +454,7 @@ class ProcessGuard:
             seconds = float(value)
         except (TypeError, ValueError):
             return None
-        return seconds + self.HARD_MARGIN if seconds > 0 else None
+        return seconds + self.hard_margin if seconds > 0 else None
 
     @_hookimpl(wrapper=True)
     def pytest_runtest_protocol(self, item: Any, nextitem: Any) -> Iterator[None]:
@@ -459,7 +464,7 @@ class ProcessGuard:
         os.environ[OWNER_ENV] = item.nodeid
         hard = self._hard_timeout(item)
         if hard is not None:
-            faulthandler.dump_traceback_later(hard, exit=True)
+            faulthandler.dump_traceback_later(hard, exit=True, file=self._stderr)
         try:
             return (yield)
         finally:

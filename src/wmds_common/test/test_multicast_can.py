@@ -22,6 +22,7 @@ from wmds_common import multicast_can as mc
 from wmds_common.canbus import open_bus
 from wmds_common.testing import unique_can_channel
 
+
 def new_group() -> str:
     """A group of this test's own (random in 239.74.0.0/16, as the other bus tests)."""
     return unique_can_channel()
@@ -330,7 +331,7 @@ def test_bad_channels_are_refused() -> None:
         can.Bus(interface='wmds_multicast', channel='239.74.1.1', receive_own_messages=True)
 
 
-_CHILD = r'''
+_CHILD = r"""
 import sys, can
 group, n = sys.argv[1], int(sys.argv[2])
 bus = can.Bus(interface='wmds_multicast', channel=group,
@@ -346,7 +347,7 @@ while count < n:
     count += 1
 bus.shutdown()
 print('done', count, flush=True)
-'''
+"""
 
 
 def test_buses_in_two_processes_answer_each_other(buses) -> None:

@@ -148,7 +148,7 @@ def _ext_filters(filters: Sequence[can.typechecking.CanFilter]) -> tuple[tuple[i
 
 
 def _ext_blocks(ext_filters: Iterable[tuple[int, int]]) -> set[int]:
-    blocks = set()
+    blocks: set[int] = set()
     for c, m in ext_filters:
         if c & m & ~_EXT_MAX:
             continue  # needs a bit above bit 28: matches no extended id
@@ -230,7 +230,8 @@ class WmdsMulticastBus(can.BusABC):
             raise ValueError(f'wmds_multicast channel {channel!r}: not an IPv4 multicast group '
                              '(224.0.0.0/4)')
         if not 1 <= int(port) <= 65535 - (BLOCKS - 1):
-            raise ValueError(f'wmds_multicast port {port}: block 0 must be in [1, {65535 - BLOCKS + 1}]')
+            raise ValueError(f'wmds_multicast port {port}: block 0 must be in '
+                             f'[1, {65535 - BLOCKS + 1}]')
         if int(hop_limit) < 1:
             raise ValueError(f'wmds_multicast hop_limit {hop_limit}: must be >= 1')
         self.channel = str(group)

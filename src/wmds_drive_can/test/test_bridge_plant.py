@@ -41,8 +41,7 @@ def _wait(condition: Any, timeout: float = 30.0) -> Any:
 
 @pytest.fixture(params=['wmds_multicast', 'udp_multicast', 'socketcan'])
 def bus(request: pytest.FixtureRequest, can_channel: str) -> dict[str, Any]:
-    """wmds_multicast (the simulation's) and python-can's udp_multicast everywhere,
-    socketcan where vcan0 exists."""
+    """wmds_multicast and udp_multicast everywhere, socketcan where vcan0 exists."""
     if request.param == 'socketcan':
         if not Path('/sys/class/net/vcan0').exists():
             pytest.skip('no vcan0 on this kernel (the VM run of make test covers socketcan)')

@@ -89,12 +89,17 @@ class _FrameReader:
 
     ``bus.recv(0)`` also answers None for a frame its filters reject while more are
     waiting; when the bus has a file descriptor, the reader goes on while it is readable.
+    A receive error (a datagram the interface cannot decode, a failing socket) is
+    counted in ``errors`` with its message in ``last_error``; the frames still waiting
+    are read at the next tick (with their own arrival times).
     """
 
     def __init__(self, bus: can.BusABC, ids: set[int]) -> None:
         self.bus = bus
         self.ids = ids
         self.malformed = 0
+        self.errors = 0
+        self.last_error = ''
         try:
             fd = bus.fileno()
         except (NotImplementedError, OSError, AttributeError):
@@ -116,7 +121,12 @@ class _FrameReader:
         monotonic = time.monotonic
         wall = time.time
         while True:
-            msg = recv(0.0)
+            try:
+                msg = recv(0.0)
+            except can.CanError as exc:
+                self.errors += 1
+                self.last_error = str(exc)
+                return
             if msg is None:
                 if self._readable():
                     continue
@@ -267,7 +277,12 @@ class PlantNode(WmdsNode):
             self.health.set_value('dropped_ms', self._dropped_steps)
         else:
             self.health.clear('behind')
+        errors = self._rx.errors
         self._rx.take(self._pending)
+        if self._rx.errors != errors:
+            self.health.warn('bus_receive', f'CAN receive on {describe_bus(self.params)} '
+                             f'failed: {self._rx.last_error} ({self._rx.errors} times)')
+            self.health.set_value('receive_errors', self._rx.errors)
         offset = (self._t0_ns + self._dropped_steps * self._dt_ns) * 1e-9
         for _ in range(max(0, n)):
             t_sim = sim.t

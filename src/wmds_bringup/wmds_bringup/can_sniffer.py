@@ -9,10 +9,11 @@ which then counted as missed cycles. Here it is one process under SCHED_FIFO
 - per 0.1 s bin of receive time, the frames and their bits (47 + 8·DLC);
 - the receive time of every torque setpoint (``0x90``) of ``--torque-id``.
 
-Receive times are the interface's own (kernel stamps for socketcan and
-udp_multicast). On SIGINT/SIGTERM it writes them as JSON to ``--out``::
+Receive times are the interface's own (kernel stamps for socketcan,
+wmds_multicast and udp_multicast). It opens the bus without filters: on
+wmds_multicast that is every block's socket, all frames. On SIGINT/SIGTERM it writes them as JSON to ``--out``::
 
-    python -m wmds_bringup.can_sniffer --interface udp_multicast --channel 239.74.1.2
+    python -m wmds_bringup.can_sniffer --interface wmds_multicast --channel 239.74.1.2
         --torque-id 0x201 --out sniff.json     (one line)
 """
 

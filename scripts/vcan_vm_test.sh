@@ -36,11 +36,12 @@ VENV="${VENV:-$ROOT/.venv}"
 # VCAN_TEST_SELECTION="src/wmds_drive_can/test/test_can_bridge_node.py -k socketcan".
 SELECTION="${VCAN_TEST_SELECTION:-src/wmds_drive_can/test/test_can_bridge_node.py -k \
 'socketcan and (startup_enable or bus_down_and_up)'}"
-# The guest's limit [s]: twice the slowest whole guest run measured here (README.md,
-# "The vcan guest": cold caches, the machine shared), so that a slow day still fits.
+# The guest's limit [s]. Its work measured here: some 240 (these two cases) to 460 (all
+# four) CPU-seconds of QEMU (src/wmds_drive_can/README.md, "The vcan guest's timing"):
+# a few minutes on an idle machine, and 1200 s still fit a guest given a fifth of a core.
 VM_TIMEOUT="${VCAN_VM_TIMEOUT:-1200}"
-# Each case's limit in the guest [s] (pytest-timeout): a case that hangs fails by itself,
-# named, and the other case still runs, well inside VM_TIMEOUT.
+# Each case's limit in the guest [s] (pytest-timeout) at x10: about twice the slowest
+# case measured (323 s, a starved guest); a case that hangs fails by itself, named.
 CASE_TIMEOUT="${VCAN_CASE_TIMEOUT:-600}"
 VIRTME_NG="virtme-ng==1.42"
 APT_PACKAGES=(qemu-system-x86 linux-image-amd64 busybox-static)
@@ -163,7 +164,7 @@ say "booting $KERNEL in QEMU (software emulation, 2 CPUs, 2 GiB) for: pytest $SE
 say "limits: the guest $VM_TIMEOUT s (VCAN_VM_TIMEOUT), each case $CASE_TIMEOUT s (VCAN_CASE_TIMEOUT)"
 # The limits assume the guest gets this machine's CPUs: say so when real-time processes
 # (nodes at SCHED_FIFO, e.g. left by an earlier run) would starve it.
-rt="$(ps -eo pid=,cls=,args= | awk '($2 == "FF" || $2 == "RR") && $3 !~ /^\[/ {print $1 " " $3 " " $4}')"
+rt="$(ps -eo pid=,cls=,args= | awk '($2 == "FF" || $2 == "RR") && $3 !~ /^\[/ {print $1 " " $3 " " $4 " " $5}')"
 if [ -n "$rt" ]; then
   say "WARNING: $(echo "$rt" | wc -l) real-time processes run here and will starve the guest:"
   echo "$rt" | head -n 10 | sed 's/^/vcan_vm_test:   /'

@@ -508,8 +508,9 @@ class ProcessGuard:
         finally:
             leaked = self.leaks(item, nextitem)
             if leaked:
-                self._reported.update((p.pid, p.start) for p in leaked)
                 stuck = stop_processes(leaked, self.grace)
+                # (after the stop: one cut short by a time-out is found again next time)
+                self._reported.update((p.pid, p.start) for p in leaked)
                 text = ', '.join(f'{p} started by {p.owner or "?"}' for p in leaked)
                 message = f'processes outlived the test (stopped now): {text}'
                 if stuck:

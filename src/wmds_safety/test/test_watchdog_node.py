@@ -462,3 +462,33 @@ def test_state_at_2_hz_and_at_once_on_a_change(rig: Rig) -> None:
     readiness = [state_values(m)['ready'] for m in rig.probe.messages(SAFETY_STATE)[n1:]]
     runs = [r for k, r in enumerate(readiness) if k == 0 or r != readiness[k - 1]]
     assert runs[-2:] == ['false', 'true'] and 'false' in runs, runs
+
+
+def test_a_full_input_history_is_reported(rig: Rig, probe: Probe) -> None:
+    # The inputs are sampled: a loop that does not run leaves them queued, 200 per topic
+    # (INPUT_DEPTH). 600 heartbeats while the watchdog is stopped overflow that history:
+    # counted and raised as a WARN on its /diagnostics, not lost in silence.
+    from std_msgs.msg import Header
+    from wmds_common.topics import DIAGNOSTICS, HEARTBEAT
+    from wmds_safety.watchdog_node import INPUT_DEPTH
+    diags = probe.subscribe(DIAGNOSTICS, DiagnosticArray)
+    proc = rig.start()
+    rig.wait_ready()
+    pub = probe.publisher(HEARTBEAT, Header)
+    proc.signal(signal.SIGSTOP)
+    try:
+        for _ in range(3 * INPUT_DEPTH):
+            pub.publish(Header(frame_id='mca', stamp=probe.node.get_clock().now().to_msg()))
+            time.sleep(0.0005)
+    finally:
+        proc.signal(signal.SIGCONT)
+
+    def overflow_reported() -> Any:
+        return [s for m in list(diags) for s in m.status
+                if s.name == 'watchdog' and 'input history full' in s.message
+                and '/wmds/heartbeat' in s.message]
+
+    found = probe.wait_for(overflow_reported, 20.0)
+    assert found, [s.message for m in list(diags) for s in m.status if s.name == 'watchdog']
+    values = {kv.key: kv.value for kv in found[-1].values}
+    assert int(values.get('input_overflows', '0')) >= 1, values

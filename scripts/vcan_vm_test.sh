@@ -142,24 +142,12 @@ READY_REF=45
 # At most x16: beyond it the stretched enable time-outs (0.3 s x 16 = 4.8 s) pass the
 # bridge's upper bound of 5 s and it refuses its configuration.
 MAX_SCALE=16
-# In the guest only --rwdir and /tmp are writable: ROS logs and HOME go to /tmp.
-# Each phase prints the guest's uptime, for the timing in the README.
-GUEST="up() { echo \"vcan_vm_test: guest \$1 at \$(cut -d' ' -f1 /proc/uptime) s\"; }; up booted \
-&& modprobe virtio_blk && modprobe ext4 \
-&& for i in \$(seq 100); do [ -b /dev/vda ] && break; sleep 0.1; done \
-&& mkdir -p /tmp/wmds_python && mount -o ro /dev/vda /tmp/wmds_python \
-&& mount --bind /tmp/wmds_python/venv $VENV && mount --bind /tmp/wmds_python/py $PYHOME \
-&& modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \
-&& ip link set lo up && up 'image mounted, vcan0 up' \
-&& ready=\$(cut -d' ' -f1 /proc/uptime) \
-&& scale=\$(awk -v t=\$ready -v s=$BASE_SCALE -v r=$READY_REF \
-  -v m=$MAX_SCALE 'BEGIN { x = s * t / r; if (x < s) x = s; if (x > m) x = m; \
-  printf \"%d\", x + 0.999 }') \
-&& case_timeout=\$(( $CASE_TIMEOUT * scale / $BASE_SCALE )) \
-&& echo \"vcan_vm_test: guest ready at \$ready s (quiet: about $READY_REF s): waits, rates and \
-time-outs stretched x\$scale, each case \$case_timeout s at most\" \
-&& $(test_cmd '$scale' "HOME=/tmp ROS_LOG_DIR=/tmp/wmds_ros_log" '$case_timeout') \
---durations=0; rc=\$?; up 'tests done'; exit \$rc"
+# The guest runs scripts/vcan_guest.sh (the kernel command line, which carries --exec,
+# holds 2048 bytes); each phase prints the guest's uptime, for the timing in the README.
+q() { printf '%q' "$1"; }
+GUEST="VENV=$(q "$VENV") PYHOME=$(q "$PYHOME") BASE_SCALE=$BASE_SCALE READY_REF=$READY_REF \
+MAX_SCALE=$MAX_SCALE CASE_TIMEOUT=$CASE_TIMEOUT TEST_ENV=$(q "$TEST_ENV") \
+SELECTION=$(q "$SELECTION") bash $(q "$ROOT/scripts/vcan_guest.sh")"
 say "booting $KERNEL in QEMU (software emulation, 2 CPUs, 2 GiB) for: pytest $SELECTION"
 say "limits: the guest $VM_TIMEOUT s (VCAN_VM_TIMEOUT), each case $CASE_TIMEOUT s (VCAN_CASE_TIMEOUT)"
 # The limits assume the guest gets this machine's CPUs: say so when real-time processes

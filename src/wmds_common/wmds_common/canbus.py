@@ -8,14 +8,17 @@ multicast port per block of 16 ids, filters below Python, no own frames);
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+import select
 import socket
 import sys
+import time
 from typing import Any
 
 import can
 
-__all__ = ['FILTERED_BELOW_RECV', 'SIMULATED_INTERFACES', 'describe_bus', 'open_bus']
+__all__ = ['FILTERED_BELOW_RECV', 'SIMULATED_INTERFACES', 'WaitingFrames', 'describe_bus',
+           'open_bus']
 
 #: Interfaces without a bit rate (simulated buses).
 SIMULATED_INTERFACES = ('virtual', 'udp_multicast', 'wmds_multicast')
@@ -111,3 +114,58 @@ def open_bus(params: Mapping[str, Any], **kwargs: Any) -> can.BusABC:
     elif interface == 'wmds_multicast':
         _enlarge_receive_buffer(bus)   # it isolates its groups itself, before binding
     return bus
+
+
+class WaitingFrames:
+    """Take every frame waiting on a bus without blocking, with its arrival time.
+
+    For loops that read the bus themselves (no reader thread: a thread woke, and took
+    the GIL, for every frame). ``bus.recv(0)`` also answers None for a frame its
+    filters reject in software while more are waiting; when the bus has a file
+    descriptor, the reading goes on while it is readable.
+
+    The arrival time is the frame's receive stamp (python-can's ``timestamp``, wall
+    clock) moved onto the monotonic clock with the offset at reading, so that frames
+    read up to a cycle late do not look late; when a stamp is missing or implausible
+    (more than 1 s off), or after the time of reading (the system clock stepped back
+    meanwhile), the time of reading.
+    """
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        try:
+            fd = bus.fileno()
+        except (NotImplementedError, OSError, AttributeError):
+            fd = -1
+        self._fd = fd if isinstance(fd, int) and fd >= 0 else None
+
+    def readable(self) -> bool:
+        """Whether the bus's descriptor has data (False without a descriptor)."""
+        if self._fd is None:
+            return False
+        try:
+            return bool(select.select((self._fd,), (), (), 0.0)[0])
+        except (OSError, ValueError):
+            return False
+
+    def take(self) -> Iterator[tuple[float, can.Message]]:
+        """Yield (arrival [s, monotonic], message) for every waiting frame.
+
+        Raises
+        ------
+        can.CanError
+            From ``recv`` (the frames yielded before it are valid; the rest wait
+            for the next call).
+        """
+        recv = self.bus.recv
+        monotonic = time.monotonic
+        wall = time.time
+        while True:
+            msg = recv(0.0)
+            if msg is None:
+                if self.readable():
+                    continue
+                return
+            now = monotonic()
+            stamp = msg.timestamp + (now - wall())  # the offset now: the clock may step
+            yield (stamp if -1.0 < stamp - now <= 0.0 else now), msg

@@ -43,7 +43,6 @@ Services
 from __future__ import annotations
 
 import math
-import select
 import sys
 import time
 from typing import Any
@@ -52,7 +51,7 @@ import can
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool
-from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.canbus import describe_bus, open_bus, WaitingFrames
 from wmds_common.core.cdr import ImuEncoder, OdometryEncoder
 from wmds_common.core.clock import describe_step, LOGGED_STEP_NS, WallAnchor
 from wmds_common.core.params import ConfigError, ParamSpec
@@ -100,49 +99,26 @@ class _FrameReader:
         self.malformed = 0
         self.errors = 0
         self.last_error = ''
-        try:
-            fd = bus.fileno()
-        except (NotImplementedError, OSError, AttributeError):
-            fd = -1
-        self._fd = fd if isinstance(fd, int) and fd >= 0 else None
-
-    def _readable(self) -> bool:
-        if self._fd is None:
-            return False
-        try:
-            return bool(select.select((self._fd,), (), (), 0.0)[0])
-        except (OSError, ValueError):
-            return False
+        self._waiting = WaitingFrames(bus)   # the reading and arrival times, shared
 
     def take(self, into: list[tuple[float, CanFrame]]) -> None:
         """Append every waiting frame for the devices to ``into`` as (arrival [s], frame)."""
-        recv = self.bus.recv
         ids = self.ids
-        monotonic = time.monotonic
-        wall = time.time
-        while True:
-            try:
-                msg = recv(0.0)
-            except can.CanError as exc:
-                self.errors += 1
-                self.last_error = str(exc)
-                return
-            if msg is None:
-                if self._readable():
+        try:
+            for arrival, msg in self._waiting.take():
+                if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in ids:
                     continue
-                return
-            if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in ids:
-                continue
-            try:
-                frame = CanFrame(msg.arbitration_id,
-                                 b'' if msg.is_remote_frame else bytes(msg.data),
-                                 is_remote=msg.is_remote_frame)
-            except ValueError:
-                self.malformed += 1
-                continue
-            now = monotonic()
-            stamp = msg.timestamp + (now - wall())  # the offset now: the clock may step
-            into.append((stamp if -1.0 < stamp - now <= 0.0 else now, frame))
+                try:
+                    frame = CanFrame(msg.arbitration_id,
+                                     b'' if msg.is_remote_frame else bytes(msg.data),
+                                     is_remote=msg.is_remote_frame)
+                except ValueError:
+                    self.malformed += 1
+                    continue
+                into.append((arrival, frame))
+        except can.CanError as exc:
+            self.errors += 1
+            self.last_error = str(exc)
 
 
 class SensorEncoders:

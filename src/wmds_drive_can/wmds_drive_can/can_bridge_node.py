@@ -7,13 +7,15 @@ bridge's own table :data:`wmds_drive_can.core.drive.BRIDGE_SPECS` (README.md).
 
 Subscriptions
 -------------
-/motion_control/wheel_cmd : sensor_msgs/JointState (STREAM_QOS)
+/motion_control/wheel_cmd : sensor_msgs/JointState (STREAM_QOS), taken as bytes and
+    decoded by :class:`wmds_common.core.cdr.JointStateDecoder`
 /safety/stop : std_msgs/Bool (LATCHED_QOS); true until the first message
 
 Publications
 ------------
 /drive/joint_states : sensor_msgs/JointState, the six joints as measured, at most
-    ``joint_state_rate`` (every other cycle at 200 Hz)
+    ``joint_state_rate`` (every other cycle at 200 Hz), published as bytes
+    (:class:`wmds_common.core.cdr.JointStateEncoder`)
 /drive/status : diagnostic_msgs/DiagnosticArray, one status per inverter, at
     ``status_rate`` and at once when a level, an enabled flag or the error or
     warning bits of an inverter change (:func:`~wmds_drive_can.core.drive.status_key`)
@@ -24,7 +26,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 
 import can
@@ -32,9 +33,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from wmds_common.canbus import describe_bus
+from wmds_common.core.cdr import CdrError, JointStateDecoder, JointStateEncoder
+from wmds_common.core.cdr import stamp_seconds as cdr_stamp_seconds
 from wmds_common.core.params import ConfigError
 from wmds_common.core.vehicle import CAN_SPECS, VEHICLE_SPECS
-from wmds_common.msgs import stamp_seconds
 from wmds_common.node import run_node, WmdsNode
 from wmds_common.topics import (
     DRIVE_JOINT_STATES,
@@ -80,13 +82,13 @@ class CanBridgeNode(WmdsNode):
     wheel_cmd, which sends the six setpoints at once, and by the gap timer, which
     fires only when no wheel_cmd came for ``1/min_rate`` (each wheel_cmd restarts
     it): the setpoints go out at least at ``min_rate`` with one wake-up per
-    cycle. CAN I/O runs in the link's threads (:class:`CanLink`).
+    cycle. The cycle does the CAN I/O itself (:class:`CanLink`, no threads): it
+    first takes every frame waiting on the bus, then sends.
     """
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME, VEHICLE_SPECS + CAN_SPECS + INVERTER_SPECS + BRIDGE_SPECS)
         self.cfg = BridgeConfig.from_params(self.params, 'the parameter file (--params-file)')
-        self._lock = threading.Lock()
         self._store = FeedbackStore(self.cfg.inverters)
         self._t0 = time.monotonic()
         self.controller = DriveController(self.cfg, self._t0)
@@ -111,10 +113,11 @@ class CanBridgeNode(WmdsNode):
         self.link.start()
         self._joint_pub = self.create_publisher(JointState, DRIVE_JOINT_STATES, STREAM_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, DRIVE_STATUS, 10)
-        self.create_subscription(JointState, WHEEL_CMD, self._on_wheel_cmd, STREAM_QOS)
+        self._cmd_decoder = JointStateDecoder(FRAME_BASE, WHEEL_JOINTS)
+        self.create_subscription(JointState, WHEEL_CMD, self._on_wheel_cmd, STREAM_QOS,
+                                 raw=True)
         self.create_subscription(Bool, SAFETY_STOP, self._on_stop, LATCHED_QOS)
-        self._joint_msg = JointState(name=list(WHEEL_JOINTS))
-        self._joint_msg.header.frame_id = FRAME_BASE
+        self._joint_encoder = JointStateEncoder(FRAME_BASE, WHEEL_JOINTS)
         self._joint_interval = 0.9 / self.params['joint_state_rate']
         self._last_joints = -math.inf
         self._status_period = 1.0 / self.params['status_rate']
@@ -129,15 +132,10 @@ class CanBridgeNode(WmdsNode):
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_frame(self, msg: can.Message) -> None:
-        """Receive thread: decode and store (never raises)."""
-        with self._lock:
-            self._store.handle(msg.arbitration_id, bytes(msg.data), time.monotonic(),
-                               msg.is_remote_frame, msg.is_extended_id, msg.is_error_frame)
-
-    def _snapshot(self) -> list:
-        with self._lock:
-            return self._store.snapshot()
+    def _on_frame(self, arrival: float, msg: can.Message) -> None:
+        """From the cycle's :meth:`CanLink.receive`: decode and store (never raises)."""
+        self._store.handle(msg.arbitration_id, bytes(msg.data), arrival,
+                           msg.is_remote_frame, msg.is_extended_id, msg.is_error_frame)
 
     def _log_events(self) -> None:
         events = self.controller.events
@@ -156,13 +154,14 @@ class CanBridgeNode(WmdsNode):
         self._stop_received = True
         self._stop = bool(msg.data)
 
-    def _on_wheel_cmd(self, msg: JointState) -> None:
+    def _on_wheel_cmd(self, data: bytes) -> None:
         t = time.monotonic()
-        stamp = stamp_seconds(msg.header.stamp)
         try:
+            msg = self._cmd_decoder.decode(data)
+            stamp = cdr_stamp_seconds(msg.header.stamp)
             cmd = parse_wheel_cmd(msg.name, msg.position, msg.velocity, msg.effort, stamp,
                                   WHEEL_JOINTS)
-        except BadCommandError as exc:
+        except (BadCommandError, CdrError) as exc:
             self._bad_cmds += 1
             self.health.fault('bad_cmd', f'refused: {exc}')
             return
@@ -191,7 +190,8 @@ class CanBridgeNode(WmdsNode):
     def _cycle(self, t: float, stamp: float | None) -> None:
         """The working loop, on a wheel_cmd (its stamp given) or in a gap (None)."""
         c = self.controller
-        feedback = self._snapshot()
+        self.link.receive()
+        feedback = self._store.snapshot()
         if stamp is not None:
             if c.sends_on_command:
                 self.link.send(c.setpoints(t, feedback), stamp)
@@ -279,9 +279,8 @@ class CanBridgeNode(WmdsNode):
             self.health.clear('enable')
 
     def _report_counts(self) -> None:
-        with self._lock:
-            counts = dict(self._store.counts)
-            problem = self._store.last_problem
+        counts = self._store.counts
+        problem = self._store.last_problem
         h = self.health
         for kind in FrameKind:
             h.set_value(f'frames_{kind.value}', counts[kind])
@@ -301,12 +300,10 @@ class CanBridgeNode(WmdsNode):
         positions, velocities, efforts = joint_state(feedback, self.cfg)
         if any(p is None for p in positions) or any(v is None for v in velocities):
             return
-        msg = self._joint_msg
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.position = [float(p) for p in positions]  # type: ignore[arg-type]
-        msg.velocity = [float(v) for v in velocities]  # type: ignore[arg-type]
-        msg.effort = [0.0 if e is None else float(e) for e in efforts]
-        self._joint_pub.publish(msg)
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self._joint_pub.publish(self._joint_encoder.encode(
+            sec, nanosec, positions, velocities,  # type: ignore[arg-type]
+            [0.0 if e is None else e for e in efforts]))
         self._last_joints = t
 
     # -- shutdown ------------------------------------------------------------------------
@@ -315,7 +312,6 @@ class CanBridgeNode(WmdsNode):
         """Orderly stop: torque 0, lock, cyclic requests stopped; latency summary."""
         interval = self.params['config_write_interval']
         sent = 0
-        self.link.stop_sender()
         slots = self.controller.shutdown_slots()
         for slot in slots:
             if self.link.send_now(slot):

@@ -1,13 +1,18 @@
-"""The bridge's side of the python-can bus: receive thread, send thread, back-off, re-open.
+"""The bridge's side of the python-can bus: reading and sending from the cycle, back-off, re-open.
 
-The ROS executor never waits on CAN I/O: it hands frame batches to
-:meth:`CanLink.send` (a bounded queue) and reads what arrived through the
-callback given to the link (called in the receive thread, a ``can.Notifier``).
-The send thread (``can-tx <bus>``) sends each batch, records the input-to-CAN
-latency of batches that carry a stamp, and on a failure backs off
-(``bus_retry_min`` doubling up to ``bus_retry_max``), drops what became stale
-meanwhile, and re-opens the bus when it cannot be opened or keeps failing.
-Nothing here raises into the node: failures are counted and described.
+No threads: the node's cycle calls :meth:`CanLink.receive` first (every frame
+waiting on the bus, non-blocking, handed to the callback with its arrival time,
+:class:`wmds_common.canbus.WaitingFrames`) and then :meth:`CanLink.send` for each
+batch (non-blocking sends; the input-to-CAN latency of batches that carry a stamp
+is recorded). A receive thread and a send thread fed by a queue cost a GIL
+hand-off and a wake-up for every frame (some 2850/s) and every batch.
+
+On a failure the link backs off (``bus_retry_min`` doubling up to
+``bus_retry_max``): the batches given meanwhile are stale and dropped (counted),
+the first one after the back-off is tried; a bus that cannot be opened, or keeps
+failing for :data:`REOPEN_AFTER`, is closed and opened again from the cycle. The
+healthy path does none of that. Nothing here raises into the node: failures are
+counted and described.
 """
 
 from __future__ import annotations
@@ -15,13 +20,11 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import logging
-import queue
-import threading
 import time
 from typing import Any
 
 import can
-from wmds_common.canbus import describe_bus, open_bus
+from wmds_common.canbus import describe_bus, open_bus, WaitingFrames
 
 from .core.drive import Frame
 
@@ -42,7 +45,7 @@ class LinkStats:
     connected : bool
         The bus is open and the last send succeeded.
     frames_sent, send_failures, batches_dropped, reopens : int
-        Counters since start.
+        Counters since start (``send_failures`` counts receive errors too).
     last_error : str
         The last failure, naming the bus ('' when none yet).
     failing_since : float
@@ -58,54 +61,37 @@ class LinkStats:
     failing_since: float
 
 
-class _Listener(can.Listener):
-    def __init__(self, on_frame: Callable[[can.Message], None],
-                 on_error: Callable[[Exception], None]) -> None:
-        self._on_frame = on_frame
-        self._on_error = on_error
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self._on_frame(msg)
-
-    def on_error(self, exc: Exception) -> None:
-        self._on_error(exc)
-
-
 class CanLink:
-    """Open the bus, receive in a notifier thread, send from a thread of its own.
+    """Open the bus; read and send when the node's cycle asks (one thread: the caller's).
 
     Parameters
     ----------
     params : mapping
         ``can_interface``, ``can_channel``, ``can_bitrate``.
     rx_ids : sequence of int
-        Ids to receive (a filter; everything else is dropped by the bus).
+        Ids to receive (a filter; everything else is dropped by the bus or here).
     on_frame : callable
-        Called in the receive thread with every received ``can.Message``.
+        ``on_frame(arrival, msg)``: every received ``can.Message`` with an id of
+        ``rx_ids`` and its arrival time [s, monotonic], called from :meth:`receive`.
     clock : callable
         Returns the ROS time now [s], for latencies against header stamps.
     retry_min, retry_max : float > 0
         Back-off range after failures [s].
-    queue_size : int
-        Batches waiting at most; beyond that the oldest is dropped.
     """
 
     def __init__(self, params: Mapping[str, Any], rx_ids: Sequence[int],
-                 on_frame: Callable[[can.Message], None], clock: Callable[[], float],
-                 retry_min: float = 0.01, retry_max: float = 1.0,
-                 queue_size: int = 64) -> None:
+                 on_frame: Callable[[float, can.Message], None], clock: Callable[[], float],
+                 retry_min: float = 0.01, retry_max: float = 1.0) -> None:
         self.params = dict(params)
         self.name = describe_bus(params)
+        self._ids = frozenset(rx_ids)
         self._filters = [{'can_id': i, 'can_mask': 0x7FF, 'extended': False} for i in rx_ids]
         self._on_frame = on_frame
         self._clock = clock
         self._retry_min = retry_min
         self._retry_max = retry_max
-        self._queue: queue.Queue[tuple[list[Frame], float | None]] = queue.Queue(queue_size)
-        self._lock = threading.Lock()
         self._bus: can.BusABC | None = None
-        self._notifier: can.Notifier | None = None
-        self._stop = threading.Event()
+        self._reader: WaitingFrames | None = None
         self._latencies: list[float] = []
         self._sent = 0
         self._failures = 0
@@ -115,24 +101,23 @@ class CanLink:
         self._failing_since = float('nan')
         self._connected = False
         self._last_reopen = -1e9
-        self._thread = threading.Thread(target=self._run, name=f'can-tx {self.name}',
-                                        daemon=True)
+        self._backoff = retry_min
+        self._retry_at = -1e9     # monotonic time before which batches are dropped
+        self._msg = can.Message(is_extended_id=False, dlc=0)
 
     # -- life cycle ----------------------------------------------------------------------
 
     def start(self) -> CanLink:
-        """Open the bus (a failure is recorded, the thread retries) and start sending."""
+        """Open the bus (a failure is recorded, :meth:`send` retries)."""
         self._open()
-        self._thread.start()
         return self
 
     def _fail(self, text: str) -> None:
-        with self._lock:
-            self._failures += 1
-            self._last_error = text
-            self._connected = False
-            if self._failing_since != self._failing_since:   # nan: first of a run
-                self._failing_since = time.monotonic()
+        self._failures += 1
+        self._last_error = text
+        self._connected = False
+        if self._failing_since != self._failing_since:   # nan: first of a run
+            self._failing_since = time.monotonic()
 
     def _open(self) -> bool:
         try:
@@ -140,150 +125,114 @@ class CanLink:
         except can.CanError as exc:
             self._fail(str(exc))
             return False
-        listener = _Listener(self._on_frame, self._on_rx_error)
-        try:
-            notifier = can.Notifier(bus, [listener], timeout=0.1)
-        except Exception as exc:  # noqa: BLE001 - any failure here is a bus failure
-            bus.shutdown()
-            self._fail(f'cannot start the receive thread on {self.name}: {exc}')
-            return False
-        with self._lock:
-            self._bus, self._notifier = bus, notifier
-            self._connected = True
+        self._bus, self._reader = bus, WaitingFrames(bus)
+        self._connected = True
         return True
 
     def _close_bus(self) -> None:
-        with self._lock:
-            bus, notifier = self._bus, self._notifier
-            self._bus = self._notifier = None
-        if notifier is not None:
-            try:
-                notifier.stop(timeout=1.0)
-            except Exception:  # noqa: BLE001 - closing must not raise
-                pass
+        bus, self._bus, self._reader = self._bus, None, None
         if bus is not None:
             try:
                 bus.shutdown()
-            except Exception:  # noqa: BLE001
+            except Exception:  # noqa: BLE001 - closing must not raise
                 pass
 
-    def _on_rx_error(self, exc: Exception) -> None:
-        self._fail(f'receive error on {self.name}: {exc}')
-
-    def stop_sender(self) -> None:
-        """Stop the send thread; the bus stays open for :meth:`send_now` (idempotent)."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
-
     def close(self) -> None:
-        """Stop the send thread, the notifier and the bus (idempotent)."""
-        self.stop_sender()
+        """Close the bus (idempotent)."""
         self._close_bus()
+
+    # -- receiving -----------------------------------------------------------------------
+
+    def receive(self) -> int:
+        """Hand every waiting frame of ``rx_ids`` to ``on_frame``; the count read.
+
+        A receive error is counted and described like a send failure; the frames
+        still waiting are read at the next call.
+        """
+        reader = self._reader
+        if reader is None:
+            return 0
+        ids = self._ids
+        on_frame = self._on_frame
+        n = 0
+        try:
+            for arrival, msg in reader.take():
+                n += 1
+                if msg.arbitration_id in ids:   # software-filtered buses: recv filtered
+                    on_frame(arrival, msg)
+        except (can.CanError, OSError, ValueError) as exc:
+            self._fail(f'receive error on {self.name}: {exc}')
+        return n
 
     # -- sending -------------------------------------------------------------------------
 
     def send(self, frames: list[Frame], stamp: float | None = None) -> None:
-        """Queue a batch; ``stamp`` [s] (ROS time) gives its input-to-CAN latency."""
+        """Send a batch now; ``stamp`` [s] (ROS time) gives its input-to-CAN latency.
+
+        During a back-off after a failure the batch is dropped (counted); a bus
+        that is closed or keeps failing is re-opened first.
+        """
         if not frames:
             return
-        try:
-            self._queue.put_nowait((frames, stamp))
-        except queue.Full:
-            try:
-                self._queue.get_nowait()
-            except queue.Empty:
-                pass
-            with self._lock:
-                self._dropped += 1
-            try:
-                self._queue.put_nowait((frames, stamp))
-            except queue.Full:
-                pass
+        now = time.monotonic()
+        if now < self._retry_at:
+            self._dropped += 1
+            return
+        bus = self._bus
+        failing = self._failing_since
+        if bus is None or (failing == failing and now - failing > REOPEN_AFTER
+                           and now - self._last_reopen > REOPEN_AFTER):
+            self._last_reopen = now
+            self._close_bus()
+            if not self._open():
+                self._back_off(now)
+                return
+            self._reopens += 1
+            bus = self._bus
+            assert bus is not None
+        if self._send_batch(bus, frames):
+            self._backoff = self._retry_min
+            if stamp is not None:
+                self._latencies.append(self._clock() - stamp)
+        else:
+            self._back_off(now)
+
+    def _back_off(self, now: float) -> None:
+        self._dropped += 1
+        self._retry_at = now + self._backoff
+        self._backoff = min(2.0 * self._backoff, self._retry_max)
 
     def send_now(self, frames: list[Frame]) -> bool:
-        """Send a batch from the calling thread (shutdown path); True when all went out."""
-        with self._lock:
-            bus = self._bus
+        """Send a batch regardless of a back-off (shutdown path); True when all went out."""
+        bus = self._bus
         if bus is None:
             return False
         return self._send_batch(bus, frames)
 
     def _send_batch(self, bus: can.BusABC, frames: list[Frame]) -> bool:
+        msg = self._msg
         for frame in frames:
-            msg = can.Message(arbitration_id=frame.can_id, data=frame.data,
-                              is_extended_id=False)
+            msg.arbitration_id = frame.can_id
+            msg.data = bytearray(frame.data)
+            msg.dlc = len(frame.data)
             try:
-                bus.send(msg, timeout=0.01)
+                bus.send(msg, timeout=0.0)
             except (can.CanError, OSError, ValueError) as exc:
                 self._fail(f'send of 0x{frame.can_id:03X} on {self.name} failed: {exc}')
                 return False
-            with self._lock:
-                self._sent += 1
-        with self._lock:
-            self._connected = True
-            self._failing_since = float('nan')
+            self._sent += 1
+        self._connected = True
+        self._failing_since = float('nan')
         return True
-
-    def _drain(self) -> None:
-        dropped = 0
-        while True:
-            try:
-                self._queue.get_nowait()
-                dropped += 1
-            except queue.Empty:
-                break
-        with self._lock:
-            self._dropped += dropped
-
-    def _run(self) -> None:
-        backoff = self._retry_min
-        while not self._stop.is_set():
-            with self._lock:
-                bus = self._bus
-                failing = self._failing_since
-            now = time.monotonic()
-            stuck = (bus is not None and failing == failing and now - failing > REOPEN_AFTER
-                     and now - self._last_reopen > REOPEN_AFTER)
-            if bus is None or stuck:
-                self._last_reopen = now
-                self._close_bus()
-                if not self._open():
-                    self._stop.wait(backoff)
-                    backoff = min(2.0 * backoff, self._retry_max)
-                    self._drain()
-                    continue
-                with self._lock:
-                    self._reopens += 1
-                    bus = self._bus
-                assert bus is not None
-            try:
-                frames, stamp = self._queue.get(timeout=0.05)
-            except queue.Empty:
-                continue
-            if self._send_batch(bus, frames):
-                backoff = self._retry_min
-                if stamp is not None:
-                    latency = self._clock() - stamp
-                    with self._lock:
-                        self._latencies.append(latency)
-            else:
-                with self._lock:
-                    self._dropped += 1
-                self._stop.wait(backoff)
-                backoff = min(2.0 * backoff, self._retry_max)
-                self._drain()
 
     # -- reading the counters ------------------------------------------------------------
 
     def take_latencies(self) -> list[float]:
         """The latencies measured since the last call [s]."""
-        with self._lock:
-            out, self._latencies = self._latencies, []
+        out, self._latencies = self._latencies, []
         return out
 
     def stats(self) -> LinkStats:
         """The counters now."""
-        with self._lock:
-            return LinkStats(self._connected, self._sent, self._failures, self._dropped,
-                             self._reopens, self._last_error, self._failing_since)
+        return LinkStats(self._connected, self._sent, self._failures, self._dropped,
+                         self._reopens, self._last_error, self._failing_since)

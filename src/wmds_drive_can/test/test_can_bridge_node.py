@@ -17,6 +17,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from wmds_common.core.profiles import load_profile
@@ -129,6 +130,8 @@ class CommandStream:
         self.probe = probe
         self.torques = TORQUES
         self.stamp_offset = 0.0
+        #: When set, ``spoil(msg)`` gives what is published instead (a message or bytes).
+        self.spoil: Any = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='wheel-cmd', daemon=True)
         self._thread.start()
@@ -143,7 +146,8 @@ class CommandStream:
             msg.position = [0.0, 0.0, 0.0, *STEER]
             msg.velocity = [0.0] * 6
             msg.effort = [*self.torques, 0.0, 0.0, 0.0]
-            self.pub.publish(msg)
+            spoil = self.spoil
+            self.pub.publish(msg if spoil is None else spoil(msg))
 
     def stop(self) -> None:
         self._stop.set()
@@ -350,6 +354,51 @@ def test_stale_command_stamp_gives_zero_torque_and_error(
         assert _wait(lambda: responder.frames(2)[-1][1] == ZERO)
         stream.stamp_offset = 0.0
         assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
+    finally:
+        stream.stop()
+        code = bridge.stop(10.0 * SCALE)
+    assert code == 0, bridge.output()
+
+
+def _nan_effort(msg: JointState) -> JointState:
+    msg.effort = [float('nan'), *msg.effort[1:]]
+    return msg
+
+
+def _wrong_names(msg: JointState) -> JointState:
+    msg.name = [*msg.name[:5], 'steer_x']
+    return msg
+
+
+def _short(msg: JointState) -> JointState:
+    msg.position = msg.position[:5]
+    return msg
+
+
+def _malformed(msg: JointState) -> bytes:
+    return serialize_message(msg)[:40]   # cut inside the names
+
+
+@pytest.mark.graph
+def test_bad_wheel_cmd_is_refused_with_an_error_and_zero_torque(
+        bus: dict[str, Any], responder: Responder, graph_env: dict[str, str], probe: Probe,
+        profile_path: str) -> None:
+    probe.subscribe(DIAGNOSTICS, DiagnosticArray, 50)
+    bridge = _bridge(bus, graph_env, profile_path)
+    stream = CommandStream(probe)
+    try:
+        probe.publisher(SAFETY_STOP, Bool, LATCHED_QOS).publish(Bool(data=False))
+        assert _wait(lambda: all(d.enabled for d in responder.devices)), bridge.output()
+        for spoil, text in ((_nan_effort, 'must be finite'), (_wrong_names, 'names ='),
+                            (_short, '5 positions'), (_malformed, 'JointState')):
+            assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
+            n_diag = len(probe.messages(DIAGNOSTICS))
+            stream.spoil = spoil
+            assert _wait(lambda text=text, n=n_diag: any(
+                s.level == b'\x02' and 'refused' in s.message and text in s.message
+                for s in _bridge_diag(probe, n))), (text, bridge.output())
+            assert _wait(lambda: responder.frames(2)[-1][1] == ZERO), text
+            stream.spoil = None
     finally:
         stream.stop()
         code = bridge.stop(10.0 * SCALE)

@@ -53,3 +53,28 @@ def test_a_condition_raised_and_ended_is_published_at_once(probe: Probe) -> None
     got = _mine(probe, n0)
     assert [s.level[0] for s in got] == [ERROR, OK], [(s.level, s.message) for s in got]
     assert got[-1].message == 'OK'
+
+
+def test_the_heartbeat_is_a_header_named_and_stamped_on_the_system_clock(probe: Probe) -> None:
+    """The bytes beat() publishes decode as a Header: frame_id = the node, stamp = ROS now."""
+    from std_msgs.msg import Header
+    from wmds_common.topics import HEARTBEAT
+
+    probe.subscribe(HEARTBEAT, Header, 50)
+    health = Health(probe.node, heartbeat_period=0.02, period=1000.0)
+    clock = probe.node.get_clock()
+    assert probe.wait_for(lambda: health.beat() or probe.messages(HEARTBEAT), 10.0)
+    time.sleep(0.3)  # the beats still on their way are in
+    n0 = len(probe.messages(HEARTBEAT))
+    before = clock.now().nanoseconds
+    time.sleep(0.03)
+    health.beat()
+    health.beat()   # within the heartbeat period: not sent
+    after = clock.now().nanoseconds
+    assert probe.wait_for(lambda: len(probe.messages(HEARTBEAT)) > n0, 10.0)
+    time.sleep(0.2)
+    got = probe.messages(HEARTBEAT)[n0:]
+    assert len(got) == 1, got
+    stamp = got[0].stamp.sec * 1_000_000_000 + got[0].stamp.nanosec
+    assert got[0].frame_id == probe.node.get_name()
+    assert before <= stamp <= after, (before, stamp, after)

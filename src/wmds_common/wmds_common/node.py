@@ -41,6 +41,7 @@ from rclpy.timer import Timer
 from std_msgs.msg import Header
 
 from .clockstep import ClockStepWaker
+from .core.cdr import HeaderEncoder
 from .core.params import ConfigError, ParamSpec, validate_value, validate_values
 from .executor import SampledCallbackGroup, SampledSubscription, StreamExecutor
 from .realtime import apply_sched_priority
@@ -54,6 +55,10 @@ OK = DiagnosticStatus.OK[0]
 WARN = DiagnosticStatus.WARN[0]
 ERROR = DiagnosticStatus.ERROR[0]
 STALE = DiagnosticStatus.STALE[0]
+
+# Bound once: Health.beat runs every cycle of every node.
+_monotonic = time.monotonic
+_time_ns = time.time_ns
 
 _PARAM_TYPES = {
     'bool': Parameter.Type.BOOL,
@@ -155,25 +160,33 @@ class Health:
         self._name = node.get_name()
         self._hold = hold
         self._heartbeat_period = heartbeat_period
+        # 20 % slack: a loop whose period equals heartbeat_period beats on every
+        # cycle instead of every other one when a cycle comes a little early
+        self._beat_interval = 0.8 * heartbeat_period
         self._last_beat = -math.inf
         self._conditions: dict[str, tuple[int, str, float]] = {}
         self._logged: dict[str, float] = {}
         self._values: dict[str, str] = {}
-        self._heartbeat = Header(frame_id=self._name)
+        self._heartbeat = HeaderEncoder(self._name)
         self._hb_pub = node.create_publisher(Header, HEARTBEAT, STREAM_QOS)
         self._diag_pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._timer = node.create_timer(period, self.publish)
 
     def beat(self) -> None:
-        """Publish the heartbeat, at most once per heartbeat period; call it every cycle."""
-        now = time.monotonic()
-        # 20 % slack: a loop whose period equals heartbeat_period beats on every
-        # cycle instead of every other one when a cycle comes a little early
-        if now - self._last_beat < 0.8 * self._heartbeat_period:
+        """Publish the heartbeat, at most once per heartbeat period; call it every cycle.
+
+        The Header goes out as CDR bytes (:class:`~wmds_common.core.cdr.HeaderEncoder`,
+        ``frame_id`` = the node's name), stamped with ``time.time_ns()``: the system
+        clock, which is what the node's ROS clock reads without simulated time (the
+        graph uses none), at a fraction of the cost of ``get_clock().now()``. The
+        watchdog judges a stamp's age against its own ROS clock.
+        """
+        now = _monotonic()
+        if now - self._last_beat < self._beat_interval:
             return
         self._last_beat = now
-        self._heartbeat.stamp = self._node.get_clock().now().to_msg()
-        self._hb_pub.publish(self._heartbeat)
+        sec, nanosec = divmod(_time_ns(), 1_000_000_000)
+        self._hb_pub.publish(self._heartbeat.encode(sec, nanosec))
 
     def _raise(self, key: str, level: int, message: str) -> None:
         old = self._conditions.get(key)
@@ -314,7 +327,8 @@ class WmdsNode(Node):
                                     self._steady_clock if clock is None else clock, autostart)
 
     def create_sampled_subscription(self, msg_type: type, topic: str,
-                                    qos_profile: QoSProfile | int) -> SampledSubscription:
+                                    qos_profile: QoSProfile | int,
+                                    raw: bool = False) -> SampledSubscription:
         """Subscribe without a callback: the node takes the messages when it needs them.
 
         A real subscription (matched, counted in the graph, its history the QoS
@@ -324,11 +338,12 @@ class WmdsNode(Node):
         which only the newest counts: depth 1) or
         :meth:`~wmds_common.executor.SampledSubscription.take_all` (every message,
         in order: a depth that holds what arrives between two takes, with margin).
+        ``raw=True`` takes the serialised bytes (CDR, :mod:`wmds_common.core.cdr`).
         """
         if self._sampled_group is None:
             self._sampled_group = SampledCallbackGroup()
         sub = self.create_subscription(msg_type, topic, _never_called, qos_profile,
-                                       callback_group=self._sampled_group)
+                                       callback_group=self._sampled_group, raw=raw)
         return SampledSubscription(sub)
 
     def refuse_parameter_change(self, spec: ParamSpec, value: Any) -> str:

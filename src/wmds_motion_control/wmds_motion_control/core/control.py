@@ -34,22 +34,24 @@ ratios kept) and the flag is raised.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import enum
 import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from wmds_common.core.vehicle import VehicleParams
+from wmds_common.core.vehicle import GRAVITY, VehicleParams
 
 from .allocation import allocate, Geometry
 from .config import MotionControlConfig, Setup
 from .steering import (
+    _half_turn,
     hub_accelerations,
     hub_velocities,
+    SLIP_TOLERANCE,
     steer_sequence,
     steer_targets,
-    SteerTargets,
     travel_direction_rate,
 )
 
@@ -329,11 +331,6 @@ def wheel_tasks(forces: ArrayLike, steer_angle: ArrayLike, hub_velocity: ArrayLi
     return torque * factor[..., None], speed, demand, limited
 
 
-def _first(targets: SteerTargets) -> SteerTargets:
-    """Row 0 of targets computed for a batch of one."""
-    return SteerTargets(*(getattr(targets, name)[0] for name in SteerTargets.__slots__))
-
-
 def _rotate(x: float, y: float, angle: float) -> tuple[float, float]:
     c, s = math.cos(angle), math.sin(angle)
     return c * x - s * y, s * x + c * y
@@ -341,6 +338,10 @@ def _rotate(x: float, y: float, angle: float) -> tuple[float, float]:
 
 class MotionController:
     """The step object of the motion control (method.md §3); see the module notes.
+
+    The step is written in scalar Python (three wheels, no numpy per operation:
+    ~10x faster than the vectorised functions it equals, which :func:`plan_drive`
+    uses; test_golden.py holds it to the results of the original numpy step).
 
     Parameters
     ----------
@@ -356,23 +357,21 @@ class MotionController:
                  initial_steer: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         self.vehicle = vehicle
         self.geometry = Geometry.from_vehicle(vehicle)
-        self.config = config
-        self._steer = np.array(initial_steer, dtype=np.float64)
-        self._alpha = np.zeros(3)
-        self._rolling = np.zeros(3, dtype=bool)
-        self._integral = np.zeros(3)
-        self._ki = np.array(config.ki)
-        self._kp = np.array(config.kp)
-        self._ilim = np.array(config.integrator_limit)
-        self._last_demand = np.zeros(3)
+        g = self.geometry
+        self._pos = [(float(p[0]), float(p[1])) for p in g.positions]
+        self._tan = [(float(q[0]), float(q[1])) for q in g.tangents]
+        self._steer = [float(x) for x in np.asarray(initial_steer, dtype=np.float64)]
+        self._alpha = [0.0, 0.0, 0.0]
+        self._rolling = [False, False, False]
+        self._integral = [0.0, 0.0, 0.0]
+        self._last_demand = [0.0, 0.0, 0.0]
         self._last_limited = False
-        self._ref = np.zeros(3)
-        self._meas = np.zeros(3)
         self._t: float | None = None
-        self._vd_e = np.zeros(2)
+        self._vd_e = [0.0, 0.0]
         self._rd = 0.0
-        self._ref_e = np.zeros(2)
+        self._ref_e = (0.0, 0.0)
         self._ref_yaw = 0.0
+        self.set_config(config)
 
     @property
     def setup(self) -> Setup:
@@ -382,25 +381,25 @@ class MotionController:
     @property
     def steer_angle(self) -> FloatArray:
         """The last commanded steer angles (a copy) [rad]."""
-        return self._steer.copy()
+        return np.array(self._steer)
 
     @property
     def integral(self) -> FloatArray:
         """The PI integrators (a copy) [m/s², m/s², rad/s²]."""
-        return self._integral.copy()
+        return np.array(self._integral)
 
     def set_config(self, config: MotionControlConfig) -> None:
         """Use another configuration from the next step on (the state is kept)."""
         self.config = config
-        self._ki[:] = config.ki
-        self._kp[:] = config.kp
-        self._ilim[:] = config.integrator_limit
+        self._ki = tuple(float(x) for x in config.ki)
+        self._kp = tuple(float(x) for x in config.kp)
+        self._ilim = tuple(float(x) for x in config.integrator_limit)
         if not config.setup.closed_loop:
             self.reset_integrators()
 
     def reset_integrators(self) -> None:
         """Zero the PI integrators (while stopped, after a set-up change)."""
-        self._integral[:] = 0.0
+        self._integral = [0.0, 0.0, 0.0]
         self._last_limited = False
 
     def reset(self) -> None:
@@ -410,17 +409,42 @@ class MotionController:
         """
         self.reset_integrators()
         self._t = None
-        self._rolling[:] = False
-        self._alpha[:] = 0.0
+        self._rolling = [False, False, False]
+        self._alpha = [0.0, 0.0, 0.0]
 
-    def step(self, t: float, reference: ArrayLike, state: MeasuredState) -> MotionResult:
+    def _loads(self, ax: float, ay: float) -> list[float]:
+        """:func:`.allocation.wheel_loads` of one demand."""
+        g = self.geometry
+        ws, lg = g.weight_share, g.load_gain
+        return [ws - lg * (ax * px + ay * py) for px, py in self._pos]
+
+    def _forces(self, ax: float, ay: float, yaw: float, loads: list[float]
+                ) -> tuple[list[tuple[float, float]], list[float]]:
+        """Wheel forces (:func:`.allocation.wheel_forces`) and their friction demand."""
+        f_yaw = self.geometry.yaw_force_gain * yaw
+        gx, gy = ax / GRAVITY, ay / GRAVITY
+        forces = []
+        mu = []
+        for fz, (tx, ty) in zip(loads, self._tan, strict=True):
+            fx = fz * gx + f_yaw * tx
+            fy = fz * gy + f_yaw * ty
+            forces.append((fx, fy))
+            mu.append(math.hypot(fx, fy) / fz if fz > 0.0 else math.inf)
+        return forces, mu
+
+    def _max_friction(self, scale: float, ax: float, ay: float, yaw: float) -> float:
+        sx, sy = ax * scale, ay * scale
+        return max(self._forces(sx, sy, yaw * scale, self._loads(sx, sy))[1])
+
+    def step(self, t: float, reference: Sequence[float] | FloatArray, state: MeasuredState
+             ) -> MotionResult:
         """Compute the wheel tasks for one demand.
 
         Parameters
         ----------
         t : float
             Time of the demand [s] (the stamp of the input it was computed from).
-        reference : array_like, shape (3,)
+        reference : sequence of 3 float or ndarray, shape (3,)
             (a_x, a_y, ψ̈) reference of the MCA in `DS` [m/s², m/s², rad/s²].
         state : MeasuredState
             The measured base state.
@@ -435,9 +459,11 @@ class MotionController:
             Non-finite input, or ``t`` earlier than the previous step's.
         """
         cfg = self.config
-        ref = self._ref
-        ref[:] = reference
-        if not (np.all(np.isfinite(ref)) and state.finite() and math.isfinite(t)):
+        veh = self.vehicle
+        isfinite = math.isfinite
+        r0, r1, r2 = (float(x) for x in reference)
+        if not (isfinite(r0) and isfinite(r1) and isfinite(r2) and state.finite()
+                and isfinite(t)):
             raise ValueError('motion control input is not finite (NaN or inf in the '
                              'reference or the measured state)')
         if self._t is not None and t < self._t:
@@ -446,89 +472,220 @@ class MotionController:
         psi = state.yaw
         v_me = _rotate(state.velocity_x, state.velocity_y, psi)
         dt = 0.0 if self._t is None else t - self._t
+        vd_e = self._vd_e
         if self._t is None or dt > cfg.max_step:
-            self._vd_e[:] = v_me
+            vd_e[0], vd_e[1] = v_me
             self._rd = state.yaw_rate
             if self._t is not None:
                 self.reset_integrators()
             dt = 0.0
         elif dt > 0.0:
-            self._vd_e += self._ref_e * dt
+            vd_e[0] += self._ref_e[0] * dt
+            vd_e[1] += self._ref_e[1] * dt
             self._rd += self._ref_yaw * dt
             k = -math.expm1(-dt / cfg.desired_state_time_constant)
-            self._vd_e[0] += k * (v_me[0] - self._vd_e[0])
-            self._vd_e[1] += k * (v_me[1] - self._vd_e[1])
+            vd_e[0] += k * (v_me[0] - vd_e[0])
+            vd_e[1] += k * (v_me[1] - vd_e[1])
             self._rd += k * (state.yaw_rate - self._rd)
         self._t = t
-        self._ref_e[:] = _rotate(ref[0], ref[1], psi)
-        self._ref_yaw = float(ref[2])
-        vd = np.array(_rotate(self._vd_e[0], self._vd_e[1], -psi))
+        self._ref_e = _rotate(r0, r1, psi)
+        self._ref_yaw = r2
+        vd0, vd1 = _rotate(vd_e[0], vd_e[1], -psi)
         rd = self._rd
 
         # PI on the accelerations.
-        meas = self._meas
-        meas[:] = (state.accel_x, state.accel_y, state.yaw_accel)
+        ref = (r0, r1, r2)
         clamped = False
         if cfg.setup.closed_loop:
-            error = ref - meas
+            error = [r0 - state.accel_x, r1 - state.accel_y, r2 - state.yaw_accel]
+            integral = self._integral
             if dt > 0.0:
-                grow = self._ki * error * dt
-                if self._last_limited:
-                    grow = np.where(grow * self._last_demand > 0.0, 0.0, grow)
-                self._integral += grow
-                clamped = bool(np.any(np.abs(self._integral) > self._ilim))
-                np.clip(self._integral, -self._ilim, self._ilim, out=self._integral)
-            correction = self._kp * error + self._integral
+                last = self._last_demand
+                for j in range(3):
+                    grow = self._ki[j] * error[j] * dt
+                    if self._last_limited and grow * last[j] > 0.0:
+                        grow = 0.0
+                    value = integral[j] + grow
+                    lim = self._ilim[j]
+                    if abs(value) > lim:
+                        clamped = True
+                    integral[j] = min(max(value, -lim), lim)
+            correction = [self._kp[j] * error[j] + integral[j] for j in range(3)]
         else:
-            error = np.zeros(3)
-            correction = np.zeros(3)
-        demand = ref + correction
+            error = [0.0, 0.0, 0.0]
+            correction = [0.0, 0.0, 0.0]
+        demand = [ref[j] + correction[j] for j in range(3)]
 
-        alloc = allocate(demand[:2], demand[2], self.geometry, self.vehicle.mu_max,
-                         cfg.min_wheel_load_fraction)
-        hub = hub_velocities(vd, rd, self.geometry)
-        both_targets = steer_targets(hub[None], alloc.forces[None],
-                                     cfg.cornering_stiffness if cfg.setup.dynamic else None,
-                                     cfg.standstill_speed, cfg.standstill_force,
-                                     cfg.standstill_blend)
+        # Allocation (allocation.allocate, one demand).
+        g = self.geometry
+        mu_max = veh.mu_max
+        dx, dy, dq = demand
+        loads = self._loads(dx, dy)
+        min_load = min(loads)
+        lift = min_load <= 0.0
+        scale = 1.0
+        if lift:
+            target = g.weight_share * (1.0 - cfg.min_wheel_load_fraction)
+            s_min = math.inf
+            for px, py in self._pos:
+                c = g.load_gain * (dx * px + dy * py)
+                if c > 0.0:
+                    s_min = min(s_min, target / c)
+            scale = s_min
+        mu_demand = max(self._forces(dx, dy, dq, loads)[1])
+        over = lift or mu_demand > mu_max
+        if over:
+            need = self._max_friction(scale, dx, dy, dq) > mu_max
+            if need:
+                lo, hi = 0.0, scale
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    if self._max_friction(mid, dx, dy, dq) <= mu_max:
+                        lo = mid
+                    else:
+                        hi = mid
+                scale = lo
+            over = lift or need
+        sx, sy, sq = dx * scale, dy * scale, dq * scale
+        wheel_load = self._loads(sx, sy)
+        forces, friction = self._forces(sx, sy, sq, wheel_load)
+
+        # Steer targets (steering.steer_targets) and the modulo-π sequence.
+        c_alpha = cfg.cornering_stiffness if cfg.setup.dynamic else None
+        v0, blend, f0 = cfg.standstill_speed, cfg.standstill_blend, cfg.standstill_force
         step_dt = dt if dt > 0.0 else cfg.max_step
-        previous = self._steer.copy()
-        seq = steer_sequence(both_targets, previous, cfg.steer_rate_max * step_dt)
-        steer, rate_limited, wanted = seq.angle[0], seq.limited[0], seq.wanted[0]
-        targets = _first(both_targets)
+        max_change = cfg.steer_rate_max * step_dt
+        srm = cfg.steer_rate_max
+        a0, a1 = ref[0] + rd * vd1, ref[1] - rd * vd0  # hub_accelerations, common part
+        r_w = veh.wheel_radius
+        steer, rate, torque, speed, slip = [], [], [], [], []
+        moving_l, travel_l, rolling_l, limited_l = [], [], [], []
+        wanted_max = 0.0
+        prev_steer = self._steer
+        for i in range(3):
+            px, py = self._pos[i]
+            hx, hy = vd0 - rd * py, vd1 + rd * px
+            fx, fy = forces[i]
+            hub_speed = math.hypot(hx, hy)
+            travel = math.atan2(hy, hx)
+            fmag = math.hypot(fx, fy)
+            rho = math.atan2(fy, fx)
+            moving = hub_speed >= v0
+            if c_alpha is not None and moving:
+                alpha = _solve_slip(fmag, _wrap_angle(rho - travel), c_alpha)
+            else:
+                alpha = 0.0
+            if blend > 0.0:
+                w_t = min(max((hub_speed - v0) / blend, 0.0), 1.0)
+            else:
+                w_t = 1.0 if moving else 0.0
+            if f0 > 0.0:
+                w_f = min(max(fmag / f0, 0.0), 1.0)
+            else:
+                w_f = 1.0 if fmag > 0.0 else 0.0
+            rolling = w_t >= 1.0
+            roll_angle = travel + alpha
+            p = prev_steer[i]
+            limited = False
+            new = p
+            hold = False
+            if rolling:
+                tgt = roll_angle
+            else:
+                w_f *= 1.0 - w_t
+                w = w_t + w_f
+                if w <= 0.0:
+                    hold = True
+                    tgt = p
+                else:
+                    base = roll_angle + (w_f / w) * _half_turn(rho - roll_angle)
+                    tgt = p + w * _half_turn(base - p)
+            if not hold:
+                st = _half_turn(tgt - p)
+                if abs(st) > wanted_max:
+                    wanted_max = abs(st)
+                if st > max_change:
+                    st = max_change
+                    limited = True
+                elif st < -max_change:
+                    st = -max_change
+                    limited = True
+                new = p + st
+            # Steer rate: travel_direction_rate + Δα/dt, or the limited step's rate.
+            qx = a0 - r2 * py
+            qy = a1 + r2 * px
+            speed2 = hx ** 2 + hy ** 2
+            if rolling and speed2 > 0.0:
+                rt = (hx * qy - hy * qx) / speed2
+            else:
+                rt = 0.0
+            if dt > 0.0:
+                if rolling and self._rolling[i]:
+                    rt = rt + (alpha - self._alpha[i]) / dt
+                if limited:
+                    rt = (new - p) / dt
+            rt = min(max(rt, -srm), srm)
+            c, s = math.cos(new), math.sin(new)
+            torque.append(r_w * (fx * c + fy * s))
+            speed.append((hx * c + hy * s) / r_w)
+            steer.append(new)
+            rate.append(rt)
+            slip.append(alpha)
+            moving_l.append(moving)
+            travel_l.append(travel)
+            rolling_l.append(rolling)
+            limited_l.append(limited)
 
-        hub_acc = hub_accelerations(ref[:2], vd, rd, ref[2], self.geometry)
-        rate = travel_direction_rate(hub, hub_acc, targets.rolling)
-        if dt > 0.0:
-            both = targets.rolling & self._rolling
-            rate = rate + np.where(both, (targets.slip_angle - self._alpha) / dt, 0.0)
-            rate = np.where(rate_limited, (steer - previous) / dt, rate)
-        rate = np.clip(rate, -cfg.steer_rate_max, cfg.steer_rate_max)
+        torque_demand = max(abs(x) for x in torque)
+        torque_limited = torque_demand > veh.wheel_torque_max
+        if torque_limited:
+            factor = veh.wheel_torque_max / torque_demand
+            torque = [x * factor for x in torque]
+        backward = [moving_l[i] and math.cos(steer[i] - travel_l[i]) < 0.0 for i in range(3)]
 
-        torque, speed, torque_demand, torque_limited = wheel_tasks(
-            alloc.forces, steer, hub, self.vehicle.wheel_radius, self.vehicle.wheel_torque_max)
-        backward = targets.moving & (np.cos(steer - targets.travel) < 0.0)
-
-        self._steer[:] = steer
-        self._alpha[:] = targets.slip_angle
-        self._rolling[:] = targets.rolling
-        applied = np.array([alloc.accel[0], alloc.accel[1], float(alloc.yaw_accel)])
-        self._last_demand[:] = demand
-        self._last_limited = bool(alloc.friction_limited) or bool(torque_limited)
+        self._steer = steer
+        self._alpha = slip
+        self._rolling = rolling_l
+        self._last_demand = demand
+        self._last_limited = over or torque_limited
 
         flags = LimitFlags(
-            wheel_lift=bool(alloc.wheel_lift), friction_limited=bool(alloc.friction_limited),
-            torque_limited=bool(torque_limited), steer_rate_limited=bool(np.any(rate_limited)),
-            integrator_clamped=clamped, demand_scale=float(alloc.scale),
-            min_load_demand=float(alloc.min_load_demand),
-            friction_demand=float(alloc.friction_demand_max),
-            torque_demand=float(torque_demand),
-            steer_rate_demand=float(np.max(np.abs(wanted))) / step_dt)
+            wheel_lift=lift, friction_limited=over, torque_limited=torque_limited,
+            steer_rate_limited=any(limited_l), integrator_clamped=clamped, demand_scale=scale,
+            min_load_demand=min_load, friction_demand=math.inf if lift else mu_demand,
+            torque_demand=torque_demand, steer_rate_demand=wanted_max / step_dt)
+        array = np.array
         return MotionResult(
-            steer_angle=steer, steer_rate=rate, wheel_torque=torque, wheel_speed=speed,
-            wheel_load=alloc.loads, friction=alloc.friction, slip_angle=targets.slip_angle,
-            wheel_force=alloc.forces, demand=applied, correction=correction, error=error,
-            desired_velocity=vd, desired_yaw_rate=rd, backward=backward, flags=flags)
+            steer_angle=array(steer), steer_rate=array(rate), wheel_torque=array(torque),
+            wheel_speed=array(speed), wheel_load=array(wheel_load), friction=array(friction),
+            slip_angle=array(slip), wheel_force=array(forces), demand=array((sx, sy, sq)),
+            correction=array(correction), error=array(error), desired_velocity=array((vd0, vd1)),
+            desired_yaw_rate=rd, backward=array(backward), flags=flags)
+
+
+def _wrap_angle(x: float) -> float:
+    """Scalar :func:`.steering.wrap_angle`."""
+    return (x + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _solve_slip(f: float, phi: float, c_alpha: float, tolerance: float = SLIP_TOLERANCE,
+                max_iterations: int = 60) -> float:
+    """Scalar :func:`.steering.solve_slip_angle` (the same safeguarded Newton iteration)."""
+    hi = f / c_alpha
+    lo = -hi
+    alpha = min(max(f * math.sin(phi) / (c_alpha + f * math.cos(phi)), lo), hi)
+    sin, cos, isfinite = math.sin, math.cos, math.isfinite
+    for _ in range(max_iterations):
+        res = c_alpha * alpha - f * sin(phi - alpha)
+        if abs(res) <= tolerance:
+            break
+        if res > 0.0:
+            hi = alpha
+        elif res < 0.0:
+            lo = alpha
+        new = alpha - res / (c_alpha + f * cos(phi - alpha))
+        alpha = 0.5 * (lo + hi) if (new < lo or new > hi or not isfinite(new)) else new
+    return alpha
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,6 +25,8 @@ Subscriptions
 - /wmds/imu (sensor_msgs/Imu): accelerations and yaw rate (closed loop).
   Both are sampled (no callback, no wake-up of their own): the newest of each is
   taken at every /mca/accel_ref; their age is judged from their stamps.
+  The three are taken as CDR bytes and decoded with :mod:`wmds_common.core.cdr`
+  (no rclpy message objects); bytes that do not decode are bad input.
 - /safety/stop (std_msgs/Bool, latched): true while not ARMED; the PI
   integrators stay reset while it is true.
 
@@ -33,6 +35,8 @@ Publications
 - /motion_control/wheel_cmd (sensor_msgs/JointState): names WHEEL_JOINTS;
   position [0, 0, 0, δ1, δ2, δ3]; velocity [ω1, ω2, ω3, δ̇1, δ̇2, δ̇3];
   effort [T1, T2, T3, 0, 0, 0].
+  Sent as CDR bytes (:class:`~wmds_common.core.cdr.JointStateEncoder`, built
+  once with the joint names).
 - /wmds/heartbeat, /diagnostics (through Health): ERROR on stale state (older
   than ``state_timeout``: torque zero), bad input (non-finite, out of order:
   torque zero) and wheel lift; WARN on the friction, torque, steer-rate and
@@ -49,9 +53,15 @@ from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
+from wmds_common.core.cdr import (
+    CdrError,
+    decode_accel_stamped,
+    decode_imu,
+    decode_odometry,
+    JointStateEncoder,
+)
 from wmds_common.core.params import ConfigError, ParamSpec
 from wmds_common.core.vehicle import VEHICLE_SPECS, VehicleParams
-from wmds_common.msgs import quaternion_yaw, stamp_seconds
 from wmds_common.node import run_node, WmdsNode
 import wmds_common.topics as topics
 
@@ -92,11 +102,10 @@ class MotionControlNode(WmdsNode):
         self._odom: tuple[float, float, float, float, float] | None = None  # t, vx, vy, r, ψ
         self._imu: tuple[float, float, float, float] | None = None  # t, ax, ay, r
         self._last_ref_t: float | None = None
+        self._last_stamp: tuple[int, int] = (0, 0)  # of the last good /mca/accel_ref
         self._last_cmd_t: float | None = None
         self._count = {'commands': 0, 'zero_torque': 0, 'dropped_inputs': 0}
-        self._msg = JointState()
-        self._msg.header.frame_id = topics.FRAME_BASE
-        self._msg.name = list(topics.WHEEL_JOINTS)
+        self._encoder = JointStateEncoder(topics.FRAME_BASE, topics.WHEEL_JOINTS)
         self._position = [0.0] * 6
         self._velocity = [0.0] * 6
         self._effort = [0.0] * 6
@@ -104,11 +113,13 @@ class MotionControlNode(WmdsNode):
         # The newest reference and state win (topics.LATEST_QOS): late, the node acts on
         # the present, not on a backlog. The state is sampled: taken at each reference,
         # with no wake-up of its own.
+        # All three as CDR bytes, decoded here (no rclpy message objects).
         self.create_subscription(AccelStamped, topics.ACCEL_REF, self._on_accel_ref,
-                                 topics.LATEST_QOS)
+                                 topics.LATEST_QOS, raw=True)
         self._odom_sub = self.create_sampled_subscription(Odometry, topics.ODOM,
-                                                          topics.LATEST_QOS)
-        self._imu_sub = self.create_sampled_subscription(Imu, topics.IMU, topics.LATEST_QOS)
+                                                          topics.LATEST_QOS, raw=True)
+        self._imu_sub = self.create_sampled_subscription(Imu, topics.IMU, topics.LATEST_QOS,
+                                                         raw=True)
         self.create_subscription(Bool, topics.SAFETY_STOP, self._on_stop, topics.LATCHED_QOS)
         self.health.set_value('setup', self.config.setup.value)
         self.health.set_value('stopped', 'true (no /safety/stop yet)')
@@ -173,12 +184,20 @@ class MotionControlNode(WmdsNode):
         if taken is not None:
             self._on_imu(taken[0])
 
-    def _on_odom(self, msg: Odometry) -> None:
-        t = stamp_seconds(msg.header.stamp)
-        tw = msg.twist.twist
-        yaw = quaternion_yaw(msg.pose.pose.orientation)
-        values = (tw.linear.x, tw.linear.y, tw.angular.z, yaw)
-        if not all(math.isfinite(v) for v in values):
+    def _on_odom(self, data: bytes) -> None:
+        try:
+            msg = decode_odometry(data)
+        except CdrError as exc:
+            self._drop('bad_state', f'/wmds/odom: {exc}: sample dropped')
+            return
+        sec, nanosec = msg.header.stamp
+        t = sec + nanosec * 1e-9
+        qx, qy, qz, qw = msg.orientation
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        values = (msg.linear[0], msg.linear[1], msg.angular[2], yaw)
+        isfinite = math.isfinite
+        if not (isfinite(values[0]) and isfinite(values[1]) and isfinite(values[2])
+                and isfinite(yaw)):
             self._drop('bad_state', f'/wmds/odom not finite (twist {values[:3]}, yaw {yaw}): '
                        'sample dropped')
             return
@@ -188,11 +207,18 @@ class MotionControlNode(WmdsNode):
             return
         self._odom = (t, *values)
 
-    def _on_imu(self, msg: Imu) -> None:
-        t = stamp_seconds(msg.header.stamp)
+    def _on_imu(self, data: bytes) -> None:
+        try:
+            msg = decode_imu(data)
+        except CdrError as exc:
+            self._drop('bad_state', f'/wmds/imu: {exc}: sample dropped')
+            return
+        sec, nanosec = msg.header.stamp
+        t = sec + nanosec * 1e-9
         la = msg.linear_acceleration
-        values = (la.x, la.y, msg.angular_velocity.z)
-        if not all(math.isfinite(v) for v in values):
+        values = (la[0], la[1], msg.angular_velocity[2])
+        isfinite = math.isfinite
+        if not (isfinite(values[0]) and isfinite(values[1]) and isfinite(values[2])):
             self._drop('bad_state', f'/wmds/imu not finite (a_x, a_y, yaw rate = {values}): '
                        'sample dropped')
             return
@@ -218,21 +244,32 @@ class MotionControlNode(WmdsNode):
                 'stale, wheel torque zero')
 
     # --- the working loop ---------------------------------------------------------------
-    def _on_accel_ref(self, msg: AccelStamped) -> None:
+    def _on_accel_ref(self, data: bytes) -> None:
         self.health.beat()
         self._take_state()
-        t = stamp_seconds(msg.header.stamp)
-        ref = (msg.accel.linear.x, msg.accel.linear.y, msg.accel.angular.z)
-        if not all(math.isfinite(v) for v in ref):
+        try:
+            msg = decode_accel_stamped(data)
+        except CdrError as exc:
+            # No stamp to carry: the command is stamped with the previous one.
+            self._drop('bad_input', f'/mca/accel_ref: {exc}: wheel torque zero')
+            self._publish_zero(self._last_stamp)
+            return
+        stamp = msg.header.stamp
+        t = stamp[0] + stamp[1] * 1e-9
+        lin = msg.linear
+        ref = (lin[0], lin[1], msg.angular[2])
+        isfinite = math.isfinite
+        if not (isfinite(ref[0]) and isfinite(ref[1]) and isfinite(ref[2])):
             self._drop('bad_input', f'/mca/accel_ref not finite (a_x, a_y, yaw_accel = {ref}): '
                        'wheel torque zero')
-            self._publish_zero(msg)
+            self._publish_zero(stamp)
             return
         if self._last_ref_t is not None and t < self._last_ref_t:
             self._drop('bad_input', f'/mca/accel_ref stamp {t:.6f} s before the previous one '
                        f'{self._last_ref_t:.6f} s: wheel torque zero')
-            self._publish_zero(msg)
+            self._publish_zero(stamp)
             return
+        self._last_stamp = stamp
         self._last_ref_t = t
         self.health.clear('bad_input')
         self.health.clear('bad_state')
@@ -241,7 +278,7 @@ class MotionControlNode(WmdsNode):
         if problem:
             self.health.fault('state_stale', problem)
             self.controller.reset()
-            self._publish_zero(msg)
+            self._publish_zero(stamp)
             return
         self.health.clear('state_stale')
         assert self._odom is not None and self._imu is not None
@@ -253,12 +290,12 @@ class MotionControlNode(WmdsNode):
             result = self.controller.step(t, ref, state)
         except ValueError as exc:
             self._drop('bad_input', f'{exc}: wheel torque zero')
-            self._publish_zero(msg)
+            self._publish_zero(stamp)
             return
         if self._stopped:
             self.controller.reset_integrators()
         self._report_limits(result)
-        self._publish(msg, result)
+        self._publish(stamp, result)
         dt = 0.0 if self._last_cmd_t is None else min(t - self._last_cmd_t, self.config.max_step)
         self._last_cmd_t = t
         self.power.step(result.wheel_torque, result.wheel_speed, result.steer_angle, dt)
@@ -282,33 +319,26 @@ class MotionControlNode(WmdsNode):
             if key not in active:
                 self.health.clear(key)
 
-    def _publish(self, source: AccelStamped, result: MotionResult) -> None:
+    def _publish(self, stamp: tuple[int, int], result: MotionResult) -> None:
         pos, vel, eff = self._position, self._velocity, self._effort
-        for i in range(3):
-            pos[3 + i] = float(result.steer_angle[i])
-            vel[i] = float(result.wheel_speed[i])
-            vel[3 + i] = float(result.steer_rate[i])
-            eff[i] = float(result.wheel_torque[i])
-        self._send(source)
+        pos[3:6] = result.steer_angle.tolist()
+        vel[0:3] = result.wheel_speed.tolist()
+        vel[3:6] = result.steer_rate.tolist()
+        eff[0:3] = result.wheel_torque.tolist()
+        self._send(stamp)
 
-    def _publish_zero(self, source: AccelStamped) -> None:
+    def _publish_zero(self, stamp: tuple[int, int]) -> None:
         """Zero torque and rates, the steer angles held where they are."""
-        steer = self.controller.steer_angle
-        for i in range(3):
-            self._position[3 + i] = float(steer[i])
-            self._velocity[i] = self._velocity[3 + i] = 0.0
-            self._effort[i] = 0.0
+        self._position[3:6] = self.controller.steer_angle.tolist()
+        self._velocity[:] = [0.0] * 6
+        self._effort[0:3] = [0.0] * 3
         self._count['zero_torque'] += 1
         self.health.set_value('zero_torque_commands', self._count['zero_torque'])
-        self._send(source)
+        self._send(stamp)
 
-    def _send(self, source: AccelStamped) -> None:
-        msg = self._msg
-        msg.header.stamp = source.header.stamp
-        msg.position = self._position
-        msg.velocity = self._velocity
-        msg.effort = self._effort
-        self._pub.publish(msg)
+    def _send(self, stamp: tuple[int, int]) -> None:
+        self._pub.publish(self._encoder.encode(stamp[0], stamp[1], self._position,
+                                               self._velocity, self._effort))
 
 
 def main(args: list[str] | None = None) -> None:

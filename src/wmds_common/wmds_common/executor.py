@@ -96,10 +96,11 @@ class SampledSubscription:
         self.overflows = 0
         self._handle = subscription.handle
         self._msg_type = subscription.msg_type
+        self._raw = bool(subscription.raw)   # created with raw=True: the CDR bytes
 
     def _take(self) -> tuple[Any, int] | None:
         """One message and its receive time [ns, system clock], or None."""
-        taken = self._handle.take_message(self._msg_type, False)
+        taken = self._handle.take_message(self._msg_type, self._raw)
         if taken is None:
             return None
         msg, info = taken

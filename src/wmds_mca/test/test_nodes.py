@@ -13,6 +13,7 @@ from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -192,6 +193,7 @@ BAD_INPUTS = [
     ({'age': 0.5}, 'ms old, must be at most 100 ms'),
     ({'age': -0.5}, 'in the future'),
     ({'backwards': True}, 'time must not go backwards'),
+    ({'truncate': True}, 'cannot decode Imu'),       # the node decodes the CDR bytes itself
 ]
 
 
@@ -237,7 +239,8 @@ def test_bad_input_is_dropped_with_an_error_naming_the_cause(
                     stamp = last - 0.01
                 values = {k: v for k, v in fields.items() if k in ('a_x', 'a_y', 'yaw_rate')}
                 seen_before = len(statuses(probe, 'mca'))
-                imu.publish(imu_msg(stamp, **values))
+                msg = imu_msg(stamp, **values)
+                imu.publish(serialize_message(msg)[:60] if fields.get('truncate') else msg)
                 bad_stamps.append(stamp)
                 found = probe.wait_for(
                     lambda n=seen_before: [s for s in statuses(probe, 'mca')[n:]
@@ -277,6 +280,12 @@ def test_missing_odom_is_an_error_except_in_bypass(probe: Probe, graph_env: dict
     try:
         assert wait_status(probe, 'mca', ERROR, 'no /wmds/odom received'), 'no odom ERROR'
         odom = probe.publisher(topics.ODOM, Odometry)
+        whole = Odometry()
+        timer = probe.node.create_timer(0.02, lambda: odom.publish(
+            serialize_message(whole)[:100]))            # bytes that do not decode
+        assert wait_status(probe, 'mca', ERROR, '/wmds/odom: cannot decode Odometry'), \
+            'no ERROR for undecodable /wmds/odom'
+        probe.node.destroy_timer(timer)
         timer = probe.node.create_timer(0.02, lambda: publish_odom(odom, probe))
         assert probe.wait_for(lambda: 'odom' not in statuses(probe, 'mca')[-1].message, 20.0)
         probe.node.destroy_timer(timer)                  # odom stops: ERROR again
@@ -363,6 +372,17 @@ def test_vehicle_input_zeros_start_service_and_done(probe: Probe, graph_env: dic
     assert msgs[-1].linear_acceleration.x == 0.0
     assert all(m.orientation_covariance[0] == -1.0 and m.header.frame_id == 'vehicle'
                for m in msgs)
+    # the rest of the message (published as CDR bytes): no orientation, no covariances,
+    # only a_x, a_y and the yaw rate carry values
+    for m in (played[0], msgs[-1]):
+        assert (m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w) == (
+            0.0, 0.0, 0.0, 1.0)
+        assert list(m.orientation_covariance[1:]) == [0.0] * 8
+        assert not any(m.angular_velocity_covariance) and not any(
+            m.linear_acceleration_covariance)
+        assert (m.linear_acceleration.z, m.angular_velocity.x, m.angular_velocity.y) == (
+            0.0, 0.0, 0.0)
+    assert all(m.linear_acceleration.y == -0.5 for m in played)
     stamps = [stamp_seconds(m.header.stamp) for m in msgs]
     assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
 

@@ -4,7 +4,10 @@ A thin ROS shell around :class:`wmds_mca.core.mca.Mca` (method.md §2).
 Event-driven: every accepted /vehicle/imu sample is one MCA step of the nominal
 length 1 / ``input_rate`` and one /mca/accel_ref and /mca/tilt, both carrying the
 input's stamp. The washout takes the latest /wmds/odom (pose in `E`, twist in
-`base_link`).
+`base_link`). Both inputs are taken as CDR bytes and decoded with
+:mod:`wmds_common.core.cdr`, both outputs published as bytes built by its encoders
+(issue 14: rclpy's message conversion was a large share of the node's CPU); a
+message that does not decode is dropped like any bad input, the cause named.
 
 Parameters (:data:`~wmds_mca.core.mca.MCA_NODE_SPECS`, all read-only)
     scaling, yaw_scaling, lp_damping, lp_time_constant (s), tau_v (s), tau_d (s),
@@ -24,10 +27,11 @@ Publications
     a_DS,ref [m/s²], angular z = ψ̈_DS,ref [rad/s²].
     /mca/tilt (geometry_msgs/Vector3Stamped, ``base_link``): x = roll, y = pitch
     [rad] (``tilt_convention``), z = 0.
-    /wmds/heartbeat, /diagnostics: ERROR when a sample is dropped (non-finite,
-    implausible, stale, future or out-of-order stamp: the cause is named), when
+    /wmds/heartbeat, /diagnostics: ERROR when a sample is dropped (not decodable,
+    non-finite, implausible, stale, future or out-of-order stamp: the cause is
+    named), when
     /wmds/odom is missing or older than ``odom_timeout`` (the washout cannot
-    work; not in bypass) or not finite; WARN while the tilt saturates or the
+    work; not in bypass), not decodable or not finite; WARN while the tilt saturates or the
     input rate differs from ``input_rate`` by more than 25 %; counters
     (samples, dropped_inputs, rate_limited, saturated,
     tilt_rate_violations_per_min).
@@ -42,7 +46,8 @@ from typing import Any
 from geometry_msgs.msg import AccelStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
-from wmds_common.msgs import quaternion_yaw, stamp_seconds
+from wmds_common.core.cdr import AccelStampedEncoder, CdrError, decode_imu, decode_odometry, \
+    Vector3StampedEncoder
 from wmds_common.node import run_node, WmdsNode
 import wmds_common.topics as topics
 
@@ -55,7 +60,8 @@ RATE_WINDOW = 200
 #: A repeated drop of the same kind is logged at most once per this interval [s].
 LOG_INTERVAL = 1.0
 
-_DROP_RULES = ('must be finite', 'must be within', 'old', 'future', 'backwards')
+_DROP_RULES = ('cannot decode', 'must be finite', 'must be within', 'old', 'future',
+               'backwards')
 
 
 def _drop_kind(problem: str) -> str:
@@ -85,18 +91,17 @@ class McaNode(WmdsNode):
         self._stamps: list[float] = []
         self._drop = ('', '', 0)    # kind, message, time raised [ns]
         self._count = {'samples': 0, 'dropped_inputs': 0, 'rate_limited': 0, 'saturated': 0}
-        self._accel = AccelStamped()
-        self._accel.header.frame_id = topics.FRAME_BASE
-        self._tilt = Vector3Stamped()
-        self._tilt.header.frame_id = topics.FRAME_BASE
+        self._accel = AccelStampedEncoder(topics.FRAME_BASE)
+        self._tilt = Vector3StampedEncoder(topics.FRAME_BASE)
         self._accel_pub = self.create_publisher(AccelStamped, topics.ACCEL_REF,
                                                 topics.STREAM_QOS)
         self._tilt_pub = self.create_publisher(Vector3Stamped, topics.TILT, topics.STREAM_QOS)
-        self.create_subscription(Imu, topics.VEHICLE_IMU, self._on_imu, topics.STREAM_QOS)
+        self.create_subscription(Imu, topics.VEHICLE_IMU, self._on_imu, topics.STREAM_QOS,
+                                 raw=True)
         # every input sample feeds the filters; of the base's state only the newest counts,
         # and only when an input sample comes: taken then (sampled, no wake-up of its own)
         self._odom_sub = self.create_sampled_subscription(Odometry, topics.ODOM,
-                                                          topics.LATEST_QOS)
+                                                          topics.LATEST_QOS, raw=True)
         for key, value in self._count.items():
             self.health.set_value(key, value)
         self.health.set_value('bypass', str(self._bypass).lower())
@@ -115,10 +120,17 @@ class McaNode(WmdsNode):
         if taken is not None:
             self._on_odom(*taken)
 
-    def _on_odom(self, msg: Odometry, received_ns: int) -> None:
-        pose, twist = msg.pose.pose, msg.twist.twist
-        yaw = quaternion_yaw(pose.orientation)
-        values = (pose.position.x, pose.position.y, yaw, twist.linear.x, twist.linear.y)
+    def _on_odom(self, data: bytes, received_ns: int) -> None:
+        try:
+            odom = decode_odometry(data)
+        except CdrError as exc:
+            self.health.fault('bad_odom', f'/wmds/odom: {exc}: sample ignored')
+            return
+        qx, qy, qz, qw = odom.orientation
+        # wmds_common.msgs.quaternion_yaw, on the decoded tuple
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        position, linear = odom.position, odom.linear
+        values = (position[0], position[1], yaw, linear[0], linear[1])
         if not all(math.isfinite(v) for v in values):
             self.health.fault('bad_odom', f'/wmds/odom not finite (x, y, yaw, vx, vy = '
                               f'{values}): sample ignored')
@@ -158,15 +170,22 @@ class McaNode(WmdsNode):
             self.health.clear('input_rate')
 
     # --- the working loop ---------------------------------------------------------------
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, data: bytes) -> None:
         self._take_odom()
         now_ns = self.get_clock().now().nanoseconds
-        stamp = stamp_seconds(msg.header.stamp)
-        a_x = msg.linear_acceleration.x
-        a_y = msg.linear_acceleration.y
-        yaw_rate = msg.angular_velocity.z
-        problem = input_problem(a_x, a_y, yaw_rate, stamp, now_ns * 1e-9, self._last_stamp,
-                                self._max_age, self._accel_max, self._yaw_rate_max)
+        try:
+            imu = decode_imu(data)
+        except CdrError as exc:
+            sec_ns = a_x = a_y = yaw_rate = stamp = math.nan
+            problem = f'/vehicle/imu {exc}'
+        else:
+            sec_ns = imu.header.stamp
+            stamp = sec_ns[0] + sec_ns[1] * 1e-9
+            a_x, a_y = imu.linear_acceleration[0], imu.linear_acceleration[1]
+            yaw_rate = imu.angular_velocity[2]
+            problem = input_problem(a_x, a_y, yaw_rate, stamp, now_ns * 1e-9,
+                                    self._last_stamp, self._max_age, self._accel_max,
+                                    self._yaw_rate_max)
         self.health.beat()
         if problem:
             self._count['dropped_inputs'] += 1
@@ -191,17 +210,10 @@ class McaNode(WmdsNode):
                               'MCA reset')
             self.mca.reset()
             return
-        accel = self._accel
-        accel.header.stamp = msg.header.stamp
-        accel.accel.linear.x = out.accel_x
-        accel.accel.linear.y = out.accel_y
-        accel.accel.angular.z = out.yaw_accel
-        self._accel_pub.publish(accel)
-        tilt = self._tilt
-        tilt.header.stamp = msg.header.stamp
-        tilt.vector.x = out.roll
-        tilt.vector.y = out.pitch
-        self._tilt_pub.publish(tilt)
+        sec, nanosec = sec_ns   # the input's stamp, as received
+        self._accel_pub.publish(self._accel.encode(
+            sec, nanosec, (out.accel_x, out.accel_y, 0.0), (0.0, 0.0, out.yaw_accel)))
+        self._tilt_pub.publish(self._tilt.encode(sec, nanosec, (out.roll, out.pitch, 0.0)))
         self._account(out.rate_limited, out.saturated, out.tilt_x, out.tilt_y)
 
     def _account(self, rate_limited: bool, saturated: bool, tilt_x: float, tilt_y: float

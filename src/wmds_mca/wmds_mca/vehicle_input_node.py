@@ -20,7 +20,8 @@ Parameters (:data:`~wmds_mca.core.maneuvers.VEHICLE_INPUT_SPECS`)
 Publications
     /vehicle/imu (sensor_msgs/Imu, frame ``vehicle``): linear_acceleration x, y
     [m/s²] (z = 0), angular_velocity z = yaw rate [rad/s], orientation_covariance[0]
-    = -1 (no orientation).
+    = -1 (no orientation), orientation (0, 0, 0, 1), every other value 0;
+    published as CDR bytes (:class:`wmds_common.core.cdr.ImuEncoder`, built once).
     /vehicle/done (std_msgs/Bool, transient local): false until the manoeuvre has
     ended, then true.
     /wmds/heartbeat, /diagnostics: state, sample index, duration, lag behind real
@@ -38,6 +39,7 @@ from typing import Any
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+from wmds_common.core.cdr import ImuEncoder
 from wmds_common.core.params import ConfigError
 from wmds_common.node import run_node, WmdsNode
 import wmds_common.topics as topics
@@ -50,6 +52,8 @@ __all__ = ['VehicleInputNode', 'main', 'MAX_BURST', 'MAX_LAG']
 MAX_BURST = 5
 #: Lag behind real time [s] above which the sample clock is resynchronised (WARN).
 MAX_LAG = 1.0
+#: The orientation of every sample (x, y, z, w): none given, covariance[0] = -1.
+_NO_ORIENTATION = (0.0, 0.0, 0.0, 1.0)
 
 
 class VehicleInputNode(WmdsNode):
@@ -73,10 +77,9 @@ class VehicleInputNode(WmdsNode):
         self.published = 0
         self._clock_ns: int | None = None
         self._resyncs = 0
-        self._msg = Imu()
-        self._msg.header.frame_id = topics.FRAME_VEHICLE
-        self._msg.orientation.w = 1.0
-        self._msg.orientation_covariance[0] = -1.0
+        # orientation_covariance[0] = -1: no orientation (interfaces.md)
+        self._imu = ImuEncoder(topics.FRAME_VEHICLE,
+                               orientation_covariance=(-1.0,) + (0.0,) * 8)
         self._pub = self.create_publisher(Imu, topics.VEHICLE_IMU, topics.STREAM_QOS)
         self._done_pub = self.create_publisher(Bool, topics.VEHICLE_DONE, topics.LATCHED_QOS)
         self._done_pub.publish(Bool(data=False))
@@ -122,12 +125,9 @@ class VehicleInputNode(WmdsNode):
 
     # --- the working loop -----------------------------------------------------------------
     def _publish(self, a_x: float, a_y: float, yaw_rate: float) -> None:
-        msg = self._msg
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.linear_acceleration.x = a_x
-        msg.linear_acceleration.y = a_y
-        msg.angular_velocity.z = yaw_rate
-        self._pub.publish(msg)
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self._pub.publish(self._imu.encode(sec, nanosec, _NO_ORIENTATION, (0.0, 0.0, yaw_rate),
+                                           (a_x, a_y, 0.0)))
         self.published += 1
 
     def _tick(self) -> None:

@@ -16,12 +16,13 @@ The recorded subscriptions belong to a second, hidden node
 ``poll_period`` (rclpy's executor costs about 0.2 ms of CPU per message, the
 taker a few µs; DDS keeps up to ``qos_depth`` samples per topic in between, and
 the log time is the DDS reception time, not the time of the take). The taker
-only queues the payload; a second named thread (``recorder-writer``) writes the
+only queues the payloads, one list per round; a second named thread
+(``recorder-writer``), which wakes every 50 ms rather than at each round, writes the
 file (:class:`wmds_bringup.core.bag.BagWriter`), closes a chunk and hands it to
 the OS (and the disk, ``fsync``) every ``flush_period``, so a crash or kill -9
 loses at most about that much. SIGINT/SIGTERM close the file with its index,
-summary and rosbag2 metadata. A full queue drops the message and counts it (per
-topic, on /diagnostics, WARN). A file that cannot be written is an ERROR. The
+summary and rosbag2 metadata. A message that finds ``queue_size`` messages waiting
+for the writer is dropped and counted (per topic, on /diagnostics, WARN). A file that cannot be written is an ERROR. The
 heartbeat comes from the taker's loop, and only while the writer's loop is
 alive too.
 
@@ -111,6 +112,8 @@ RECORDER_SPECS: tuple[ParamSpec, ...] = (
 )
 
 _STOP = object()
+#: The writer's turn [s]: it takes what the taker queued meanwhile.
+_WRITER_PERIOD = 0.05
 #: How long an old subscription overlaps a replacing one [discovery periods].
 _OVERLAP_PERIODS = 4
 
@@ -205,17 +208,27 @@ class _WriterThread(threading.Thread):
         self.definition_problems: list[str] = []
         self.flushes = 0
         self.flush_lag = 0.0
+        #: Messages handled (written or lost); the taker's count minus it is the backlog.
+        self.handled = 0
         self.last_loop = time.monotonic()
 
     def _handle(self, item: Any) -> None:
-        if isinstance(item, tuple):
-            index, log_ns, pub_ns, seq, data = item
-            channel = self.channels.get(index)
-            if channel is None or self.error:
-                self.lost += 1
-                return
-            self.bag.write(channel, log_ns, pub_ns, data, seq)
-            self.written[index] = self.written.get(index, 0) + 1
+        if isinstance(item, list):  # one round of the taker
+            channels, written, write = self.channels, self.written, self.bag.write
+            try:
+                for k, (index, log_ns, pub_ns, seq, data) in enumerate(item):
+                    channel = channels.get(index)
+                    if channel is None or self.error:
+                        self.lost += 1
+                        continue
+                    try:
+                        write(channel, log_ns, pub_ns, data, seq)
+                    except Exception:
+                        self.lost += len(item) - k  # this one and the rest of the round
+                        raise
+                    written[index] += 1
+            finally:
+                self.handled += len(item)
         elif isinstance(item, _NewTopic):
             try:
                 definition = self._defs.definition(item.type_name)
@@ -233,8 +246,11 @@ class _WriterThread(threading.Thread):
         next_flush = time.monotonic() + period
         stop = False
         while True:
+            # A sleep, not a wait on the queue: the taker's rounds wake nobody, the
+            # writer takes them _WRITER_PERIOD at a time.
+            time.sleep(min(max(next_flush - time.monotonic(), 0.0), _WRITER_PERIOD))
             try:
-                item = self._items.get(timeout=max(next_flush - time.monotonic(), 0.0))
+                item = self._items.get_nowait()
             except queue.Empty:
                 item = None
             try:
@@ -275,29 +291,40 @@ class _TakerThread(threading.Thread):
     """
 
     def __init__(self, topics: Callable[[], tuple[_Topic, ...]], lock: threading.Lock,
-                 receive: Callable[[_Topic, bytes, dict[str, Any]], None], period: float,
-                 beat: Callable[[], None]) -> None:
+                 items: queue.Queue[Any], limit: int, handled: Callable[[], int],
+                 period: float, beat: Callable[[], None]) -> None:
         super().__init__(name='recorder-taker', daemon=True)
         self._topics = topics
         self._lock = lock
-        self._receive = receive
+        self._items = items
+        self._limit = limit
+        self._handled = handled
         self._period = period
         self._beat = beat
         self._stop_event = threading.Event()
         self.error = ''
         self.rounds = 0
+        #: Messages queued for the writer so far.
+        self.queued = 0
 
     def stop(self) -> None:
         """Ask the loop to end after its round."""
         self._stop_event.set()
 
     def take_all(self) -> None:
-        """One round: every waiting message of every subscription."""
+        """One round: every waiting message of every subscription, queued as one list."""
+        batch: list[tuple[int, int, int, int, bytes]] = []
+        room = self._limit - (self.queued - self._handled())
         with self._lock:
             for topic in self._topics():
-                for sub in [topic.subscription] + [sub for sub, _ in topic.retired]:
-                    if sub is not None and not self.error:
-                        self._drain(topic, sub)
+                if topic.subscription is not None and not self.error:
+                    room = self._drain(topic, topic.subscription, batch, room)
+                for sub, _ in topic.retired:
+                    if not self.error:
+                        room = self._drain(topic, sub, batch, room)
+        if batch:
+            self.queued += len(batch)
+            self._items.put(batch)
         self.rounds += 1
 
     def run(self) -> None:
@@ -308,17 +335,55 @@ class _TakerThread(threading.Thread):
             next_round = max(next_round + self._period, time.monotonic())
             self._stop_event.wait(max(next_round - time.monotonic(), 0.0))
 
-    def _drain(self, topic: _Topic, sub: Subscription) -> None:
+    def _drain(self, topic: _Topic, sub: Subscription, batch: list[Any], room: int) -> int:
+        """Take every waiting message of ``sub`` into ``batch``; return the room left.
+
+        A message beyond the writer queue's room is dropped and counted. The
+        per-message work is inline: it runs some 2000 times a second.
+        """
+        index, cls, append = topic.index, topic.msg_class, batch.append
+        dedupe = topic.dedupe_until != 0.0
+        received = 0
         try:
             with sub.handle:
+                take = sub.handle.take_message
                 while True:
-                    taken = sub.handle.take_message(topic.msg_class, True)
+                    taken = take(cls, True)
                     if taken is None:
-                        return
-                    self._receive(topic, taken[0], taken[1])
+                        break
+                    data, info = taken
+                    recv = info.get('received_timestamp') or time.time_ns()
+                    src = info.get('source_timestamp') or recv
+                    seq = info.get('publication_sequence_number') or 0
+                    if dedupe and _duplicate(topic, src, seq):
+                        continue
+                    if room <= 0:
+                        topic.dropped += 1
+                        continue
+                    append((index, recv, src, seq, data))
+                    room -= 1
+                    received += 1
         except Exception as exc:  # noqa: BLE001 - InvalidHandle, context down: stop taking
             self.error = f'taking from {topic.name} failed: {type(exc).__name__}: {exc}'
             self._stop_event.set()
+        topic.received += received
+        return room
+
+
+def _duplicate(topic: _Topic, src: int, seq: int) -> bool:
+    """True for a message already taken from the other subscription of a replaced topic."""
+    key = (src, seq)
+    if key in topic.seen_set:
+        return True
+    if len(topic.seen) == topic.seen.maxlen:
+        topic.seen_set.discard(topic.seen[0])
+    topic.seen.append(key)
+    topic.seen_set.add(key)
+    if time.monotonic() > topic.dedupe_until:
+        topic.dedupe_until = 0.0
+        topic.seen.clear()
+        topic.seen_set.clear()
+    return False
 
 
 class Recorder(WmdsNode):
@@ -344,7 +409,9 @@ class Recorder(WmdsNode):
                                f'({exc})']) from exc
         self.path = path
         self._write_session_records(started)
-        self._items: queue.Queue[Any] = queue.Queue(maxsize=p['queue_size'])
+        # Unbounded: holds the taker's rounds (lists) and the new topics; the taker
+        # bounds the messages waiting in it to queue_size.
+        self._items: queue.Queue[Any] = queue.Queue()
         self._topics: dict[str, _Topic] = {}
         self._skipped: dict[str, str] = {}
         self._beating = True
@@ -358,7 +425,9 @@ class Recorder(WmdsNode):
                               start_parameter_services=False, enable_rosout=False)
         self._subs_lock = threading.Lock()
         self._topic_list: tuple[_Topic, ...] = ()
-        self._taker = _TakerThread(lambda: self._topic_list, self._subs_lock, self._receive,
+        writer = self._writer
+        self._taker = _TakerThread(lambda: self._topic_list, self._subs_lock, self._items,
+                                   p['queue_size'], lambda: writer.handled,
                                    p['poll_period'], self._beat)
         self._taker.start()
         self._discovery_timer = self.create_timer(p['discovery_period'], self._discover)
@@ -432,11 +501,7 @@ class Recorder(WmdsNode):
         topic = _Topic(len(self._topics), name, type_name, request, msg_class)
         item = _NewTopic(topic.index, name, type_name, qos_profiles_yaml(offers),
                          str(infos[0].topic_type_hash))
-        try:
-            self._items.put(item, timeout=5.0)
-        except queue.Full:
-            self.health.fault('queue', f'writer queue full for 5 s: topic {name} not recorded')
-            return
+        self._items.put(item)
         self._topics[name] = topic
         with self._subs_lock:
             topic.subscription = self._create(topic)
@@ -469,30 +534,6 @@ class Recorder(WmdsNode):
                         else DurabilityPolicy.VOLATILE))
         return self._sub_node.create_subscription(topic.msg_class, topic.name, _never_called,
                                                   qos, raw=True)
-
-    def _receive(self, topic: _Topic, data: bytes, info: dict[str, Any]) -> None:
-        """Queue one taken message for the writer (taker thread)."""
-        recv = info.get('received_timestamp') or time.time_ns()
-        src = info.get('source_timestamp') or recv
-        seq = info.get('publication_sequence_number') or 0
-        if topic.dedupe_until:
-            key = (src, seq)
-            if key in topic.seen_set:
-                return
-            if len(topic.seen) == topic.seen.maxlen:
-                topic.seen_set.discard(topic.seen[0])
-            topic.seen.append(key)
-            topic.seen_set.add(key)
-            if time.monotonic() > topic.dedupe_until:
-                topic.dedupe_until = 0.0
-                topic.seen.clear()
-                topic.seen_set.clear()
-        try:
-            self._items.put_nowait((topic.index, recv, src, seq, data))
-        except queue.Full:
-            topic.dropped += 1
-            return
-        topic.received += 1
 
     # --- health -------------------------------------------------------------------------
 
@@ -554,12 +595,7 @@ class Recorder(WmdsNode):
             self._sub_node.destroy_node()
         except Exception:  # noqa: BLE001 - ROS may be down already
             pass
-        try:
-            self._items.put(_STOP, timeout=10.0)
-        except queue.Full:
-            print('[recorder] writer queue stuck: the file is left without summary',
-                  file=sys.stderr)
-            return
+        self._items.put(_STOP)
         self._writer.join(timeout=60.0)
         if self._writer.is_alive():
             print('[recorder] writer thread did not finish in 60 s', file=sys.stderr)

@@ -312,3 +312,61 @@ def test_a_late_node_acts_on_the_newest_demand_not_on_a_backlog(
     assert first in paused[-3:], (
         f'first command after the pause carries demand {paused.index(first) + 1} of the '
         f'{len(paused)} sent during it' if first in paused else f'stamp {first} not sent')
+
+
+def test_old_stamps_bad_bytes_and_bad_state_are_refused(node: NodeProcess, probe: Probe) -> None:
+    """Out-of-order and undecodable demands: zero torque and an ERROR; bad state: dropped."""
+    probe.subscribe(topics.WHEEL_CMD, JointState)
+    probe.subscribe(topics.DIAGNOSTICS, DiagnosticArray, 10)
+    feed = Feeder(probe)
+    accel = (1.0, 0.0, 0.0)
+    assert feed.run_until(moving_cmd_after(probe), 30.0, accel=accel) is not None, node.output()
+
+    def refused(text: str, start: int, zero: bool = True) -> Callable[[], bool]:
+        def condition() -> bool:
+            bad = [s for s in _statuses(probe) if s.level[0] == ERROR and text in s.message]
+            tail = probe.messages(topics.WHEEL_CMD)[start:]
+            return bool(bad) and (not zero or (bool(tail) and not any(tail[-1].effort)))
+        return condition
+
+    def bad_demand(send: Callable[[], None], text: str) -> None:
+        start = len(probe.messages(topics.WHEEL_CMD))
+        for _ in range(5):
+            feed.cycle(accel=accel)
+            time.sleep(0.02)
+            send()
+            time.sleep(0.02)
+        assert probe.wait_for(refused(text, start), 20.0), _statuses(probe)[-3:]
+        assert feed.run_until(moving_cmd_after(probe), 20.0, accel=accel) is not None
+
+    def old_demand() -> None:
+        a = AccelStamped()
+        a.header.stamp = seconds_stamp(probe.now() - 1.0)
+        a.accel.linear.x = 1.0
+        feed.ref.publish(a)
+
+    # A demand stamped before the previous one.
+    bad_demand(old_demand, 'before the previous one')
+    # Bytes that are no AccelStamped (a wrong encapsulation, then too short).
+    bad_demand(lambda: feed.ref.publish(b'\x07\x07\x00\x00' + bytes(8)), '/mca/accel_ref: ')
+    bad_demand(lambda: feed.ref.publish(b'\x00\x01\x00\x00' + bytes(10)), '/mca/accel_ref: ')
+
+    # A non-finite odometry sample and undecodable IMU bytes are dropped with an ERROR.
+    def nan_odom() -> None:
+        o = Odometry()
+        o.header.stamp = seconds_stamp(probe.now())
+        o.pose.pose.orientation.w = 1.0
+        o.twist.twist.linear.x = math.nan
+        feed.odom.publish(o)
+        feed.imu.publish(b'\x00\x01\x00\x00' + bytes(6))
+        time.sleep(0.02)
+        feed.cycle(accel=accel, odom=False, imu=False)
+
+    start = len(probe.messages(topics.WHEEL_CMD))
+    for _ in range(5):
+        nan_odom()
+        time.sleep(0.02)
+    assert probe.wait_for(refused('/wmds/odom not finite', start, zero=False), 20.0)
+    assert probe.wait_for(refused('/wmds/imu: ', start, zero=False), 20.0)
+    assert all(math.isfinite(x) for m in probe.messages(topics.WHEEL_CMD)
+               for x in (*m.position, *m.velocity, *m.effort))

@@ -7,6 +7,7 @@ same numbers for the same series.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,8 +155,8 @@ class PowerMeter:
         self.steer_inertia = steer_inertia
         self.efficiency = efficiency
         self.power_min = power_min
-        self._angle = np.zeros(3)
-        self._rate = np.zeros(3)
+        self._angle = [0.0, 0.0, 0.0]
+        self._rate = [0.0, 0.0, 0.0]
         self._started = False
         self.energy = 0.0
         self.duration = 0.0
@@ -164,23 +165,39 @@ class PowerMeter:
     def reset(self) -> None:
         """Forget the steer history (the energy stays)."""
         self._started = False
-        self._rate[:] = 0.0
+        self._rate = [0.0, 0.0, 0.0]
 
-    def step(self, wheel_torque: ArrayLike, wheel_speed: ArrayLike, steer_angle: ArrayLike,
-             dt: float) -> float:
-        """Add one sample held for ``dt`` [s]; return P_in [W]."""
-        angle = np.asarray(steer_angle, dtype=np.float64)
+    def step(self, wheel_torque: Sequence[float] | FloatArray,
+             wheel_speed: Sequence[float] | FloatArray,
+             steer_angle: Sequence[float] | FloatArray, dt: float) -> float:
+        """Add one sample held for ``dt`` [s]; return P_in [W].
+
+        Scalar arithmetic (three wheels; a node calls it every cycle), the same
+        numbers as :func:`power_series`.
+        """
+        angle = [float(x) for x in steer_angle]
         if not self._started or dt <= 0.0:
-            rate = np.zeros(3)
+            rate = [0.0, 0.0, 0.0]
             self._started = True
         else:
-            rate = (angle - self._angle) / dt
-        acc = (rate - self._rate) / dt if dt > 0.0 else np.zeros(3)
-        self._angle[:] = angle
-        self._rate[:] = rate
-        p = float(np.sum(traction_power(wheel_torque, wheel_speed))
-                  + np.sum(steer_power(rate, acc, self.steer_inertia)))
-        self.battery = float(battery_power(p, self.efficiency, self.power_min))
+            prev = self._angle
+            rate = [(angle[i] - prev[i]) / dt for i in range(3)]
+        if dt > 0.0:
+            last = self._rate
+            acc = [(rate[i] - last[i]) / dt for i in range(3)]
+        else:
+            acc = [0.0, 0.0, 0.0]
+        self._angle = angle
+        self._rate = rate
+        inertia = self.steer_inertia
+        t0, t1, t2 = (float(x) for x in wheel_torque)
+        w0, w1, w2 = (float(x) for x in wheel_speed)
+        traction = t0 * w0 + t1 * w1 + t2 * w2
+        steer = (rate[0] * acc[0] * inertia + rate[1] * acc[1] * inertia
+                 + rate[2] * acc[2] * inertia)
+        p = traction + steer
+        self.battery = p / self.efficiency if p > 0.0 else max(p * self.efficiency,
+                                                              self.power_min)
         if dt > 0.0:
             self.energy += self.battery * dt
             self.duration += dt

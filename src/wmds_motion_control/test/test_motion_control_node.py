@@ -257,10 +257,16 @@ def test_mca_to_motion_control_over_dds(graph_env: dict[str, str], profile_path:
                                      if m.effort[0] < -10.0], 40.0, a_x=-3.0)
         assert braking, mca.output()[-2000:] + mc.output()[-2000:]
         cmds = probe.messages(topics.WHEEL_CMD)
-        refs = {stamp_seconds(m.header.stamp): m for m in probe.messages(topics.ACCEL_REF)}
         # Every command carries the stamp of a /vehicle/imu sample, through both nodes.
         assert all(stamp_seconds(c.header.stamp) in sent for c in cmds)
-        assert all(stamp_seconds(c.header.stamp) in refs for c in cmds)
+
+        def refs_of_cmds() -> dict[float, AccelStamped] | None:
+            # The probe may take a command before the demand it was made from.
+            refs = {stamp_seconds(m.header.stamp): m for m in probe.messages(topics.ACCEL_REF)}
+            return refs if all(stamp_seconds(c.header.stamp) in refs for c in cmds) else None
+
+        refs = probe.wait_for(refs_of_cmds, 10.0)
+        assert refs is not None, 'a command carries a stamp no /mca/accel_ref had'
         last = braking[-1]
         ref = refs[stamp_seconds(last.header.stamp)]
         assert ref.accel.linear.x < -2.0

@@ -2,7 +2,7 @@
 
 The reference was recorded with golden_steps.py from the code before the scalar
 rewrite of MotionController.step (issue 14); the present step must give the same
-results, to 1e-12 relative (1e-9 absolute for values that are ~0), over the four
+results, to 1e-12 relative (1e-12 absolute for values that are ~0), over the four
 set-ups and their limit cases (friction, wheel lift, torque, steer rate,
 integrator clamp, gaps, repeated stamps, standstill, resets).
 """
@@ -30,4 +30,4 @@ def test_step_equals_the_recorded_reference(index: int) -> None:
     for key in golden.FIELDS + golden.FLAG_FIELDS:
         want = DATA[f'{name}/{key}']
         assert got[key].shape == want.shape, key
-        np.testing.assert_allclose(got[key], want, rtol=1e-12, atol=1e-9, err_msg=f'{name} {key}')
+        np.testing.assert_allclose(got[key], want, rtol=1e-12, atol=1e-12, err_msg=f'{name} {key}')

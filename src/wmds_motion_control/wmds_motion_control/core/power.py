@@ -196,8 +196,10 @@ class PowerMeter:
         steer = (rate[0] * acc[0] * inertia + rate[1] * acc[1] * inertia
                  + rate[2] * acc[2] * inertia)
         p = traction + steer
-        self.battery = p / self.efficiency if p > 0.0 else max(p * self.efficiency,
-                                                              self.power_min)
+        if p > 0.0:
+            self.battery = p / self.efficiency
+        else:
+            self.battery = max(p * self.efficiency, self.power_min)
         if dt > 0.0:
             self.energy += self.battery * dt
             self.duration += dt

@@ -5,19 +5,18 @@ recorder's), into per-topic lists of (log time [s], message).
 
 :func:`tolerant_profile` writes the profile with every supervision time-out
 (heartbeats, stale state, loop overrun, inverter and relay-module time-outs)
-multiplied by a factor (:mod:`wmds_bringup.core.supervision`). The whole-graph
-tests are functional: they prove the arming, the manoeuvre, the bag and the
-ordered stop, and must not fail because the machine paused. This project's CI
-machine is a VM whose host takes both CPUs for up to ~160 ms about once a minute
-(README.md, "When the machine stalls"), three times the profiles' 50 ms. The 50
-ms themselves are proven where they are the subject: the watchdog's tests (a
-heartbeat 50 ms late trips) and ``wmds bench`` (latency, missed cycles, trip
-latencies with the shipped profile).
+multiplied by a factor (:mod:`wmds_bringup.core.supervision`), x2 for the
+whole-graph tests (issue 14: the shipped timing is tested end to end, x2 at
+most): 50 ms become 100 ms. This project's CI machine is a VM whose host takes
+both CPUs for up to ~160 ms about once a minute (README.md, "When the machine
+stalls"), so a session may still trip on such a pause.
 
 :func:`rerun_after_platform_stalls` repeats a session that still ended in a trip
-which ``wmds run`` traced to a stall of the whole machine
-(``PLATFORM_STALL_AT_TRIP``, :mod:`wmds_common.stall_monitor`). Any other trip,
-or a trip with no such stall, fails the test at once.
+which ``wmds run`` traced to a stall of the whole machine longer than the
+time-out that tripped (``PLATFORM_STALL_AT_TRIP``,
+:func:`wmds_bringup.core.supervision.trip_timeout`,
+:mod:`wmds_common.stall_monitor`). Any other trip, or a trip with no such stall,
+fails the test at once.
 
 A :class:`Session` is stopped whatever happens (:meth:`Session.stop`, also on
 leaving a ``with`` block and when :func:`run_wmds` times out): SIGINT to the runner,
@@ -53,15 +52,9 @@ __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'ser
            'stamp_s', 'rerun_after_platform_stalls', 'tolerant_profile',
            'SUPERVISION_TIMEOUTS']
 
-#: Time-out factor of the whole-graph tests: 50 ms become 500 ms. x5 was not enough:
-#: once the watchdog's own loop came 160 ms late (> 150 ms) in a CI run.
-TEST_TIMEOUT_FACTOR = 10.0
-
-#: Environment marker of one session's processes (the runner and every node it starts).
-RUN_ID_ENV = 'WMDS_RUN_ID'
-
-#: Seconds the runner gets for its ordered stop after SIGINT (:meth:`Session.stop`).
-STOP_GRACE = 30.0
+#: Time-out factor of the whole-graph tests: 50 ms become 100 ms (issue 14: x2 at
+#: most). Until the graph was made cheap (issue 14) they ran at x10.
+TEST_TIMEOUT_FACTOR = 2.0
 
 #: Sessions of one test at most, when the machine stalls (see the module's docstring).
 SESSION_ATTEMPTS = 3

@@ -233,6 +233,32 @@ class _Layout:
         self.string(frame_id, 'frame_id')
 
 
+def _template(type_name: str, frame_id: str, strings: Sequence[tuple[str, str]] = (),
+              blocks: Sequence[tuple[str, Sequence[float], int]] = ()
+              ) -> tuple[bytearray, list[int]]:
+    """The template of a message: header, then ``strings``, then float64 ``blocks``.
+
+    ``strings`` are (what, text); ``blocks`` are (what, values, count), each
+    aligned to 8. Returns the bytes and each block's absolute offset.
+    """
+    lay = _Layout(type_name)
+    lay.header(frame_id)
+    for what, text in strings:
+        lay.string(text, what)
+    offsets = [lay.fixed(values, count, what) for what, values, count in blocks]
+    return lay.buf, offsets
+
+
+def _joint_names(frame_id: str, name: Sequence[str]) -> _Layout:
+    """A JointState laid out up to the end of its names."""
+    lay = _Layout('JointState')
+    lay.header(frame_id)
+    lay.u32(len(name))
+    for i, joint in enumerate(name):
+        lay.string(joint, f'name[{i}]')
+    return lay
+
+
 def _pack_error(type_name: str, exc: Exception) -> CdrError:
     return CdrError(f'{type_name}: cannot encode the values: {exc}')
 
@@ -259,9 +285,7 @@ class HeaderEncoder:
     __slots__ = ('_buf',)
 
     def __init__(self, frame_id: str) -> None:
-        lay = _Layout('Header')
-        lay.header(frame_id)
-        self._buf = lay.buf
+        self._buf, _ = _template('Header', frame_id)
 
     def encode(self, sec: int, nanosec: int) -> bytes:
         """The message stamped ``(sec, nanosec)``.
@@ -308,15 +332,14 @@ sequence of 9 float
     def __init__(self, frame_id: str, orientation_covariance: Sequence[float] = _ZERO9,
                  angular_velocity_covariance: Sequence[float] = _ZERO9,
                  linear_acceleration_covariance: Sequence[float] = _ZERO9) -> None:
-        lay = _Layout('Imu')
-        lay.header(frame_id)
-        self._at_q = lay.fixed((0.0, 0.0, 0.0, 1.0), 4, 'orientation')
-        lay.fixed(orientation_covariance, 9, 'orientation_covariance')
-        self._at_w = lay.fixed((0.0,) * 3, 3, 'angular_velocity')
-        lay.fixed(angular_velocity_covariance, 9, 'angular_velocity_covariance')
-        self._at_a = lay.fixed((0.0,) * 3, 3, 'linear_acceleration')
-        lay.fixed(linear_acceleration_covariance, 9, 'linear_acceleration_covariance')
-        self._buf = lay.buf
+        self._buf, (self._at_q, _, self._at_w, _, self._at_a, _) = _template(
+            'Imu', frame_id, blocks=(
+                ('orientation', (0.0, 0.0, 0.0, 1.0), 4),
+                ('orientation_covariance', orientation_covariance, 9),
+                ('angular_velocity', (0.0,) * 3, 3),
+                ('angular_velocity_covariance', angular_velocity_covariance, 9),
+                ('linear_acceleration', (0.0,) * 3, 3),
+                ('linear_acceleration_covariance', linear_acceleration_covariance, 9)))
 
     def encode(self, sec: int, nanosec: int, orientation: Sequence[float],
                angular_velocity: Sequence[float],
@@ -371,14 +394,12 @@ class OdometryEncoder:
     def __init__(self, frame_id: str, child_frame_id: str,
                  pose_covariance: Sequence[float] = _ZERO36,
                  twist_covariance: Sequence[float] = _ZERO36) -> None:
-        lay = _Layout('Odometry')
-        lay.header(frame_id)
-        lay.string(child_frame_id, 'child_frame_id')
-        self._at_pose = lay.fixed((0.0,) * 6 + (1.0,), 7, 'pose.pose')
-        lay.fixed(pose_covariance, 36, 'pose.covariance')
-        self._at_twist = lay.fixed((0.0,) * 6, 6, 'twist.twist')
-        lay.fixed(twist_covariance, 36, 'twist.covariance')
-        self._buf = lay.buf
+        self._buf, (self._at_pose, _, self._at_twist, _) = _template(
+            'Odometry', frame_id, (('child_frame_id', child_frame_id),), (
+                ('pose.pose', (0.0,) * 6 + (1.0,), 7),
+                ('pose.covariance', pose_covariance, 36),
+                ('twist.twist', (0.0,) * 6, 6),
+                ('twist.covariance', twist_covariance, 36)))
 
     def encode(self, sec: int, nanosec: int, position: Sequence[float],
                orientation: Sequence[float], linear: Sequence[float],
@@ -423,10 +444,8 @@ class AccelStampedEncoder:
     __slots__ = ('_buf', '_at')
 
     def __init__(self, frame_id: str) -> None:
-        lay = _Layout('AccelStamped')
-        lay.header(frame_id)
-        self._at = lay.fixed((0.0,) * 6, 6, 'accel')
-        self._buf = lay.buf
+        self._buf, (self._at,) = _template('AccelStamped', frame_id,
+                                           blocks=(('accel', (0.0,) * 6, 6),))
 
     def encode(self, sec: int, nanosec: int, linear: Sequence[float],
                angular: Sequence[float]) -> bytes:
@@ -465,10 +484,8 @@ class Vector3StampedEncoder:
     __slots__ = ('_buf', '_at')
 
     def __init__(self, frame_id: str) -> None:
-        lay = _Layout('Vector3Stamped')
-        lay.header(frame_id)
-        self._at = lay.fixed((0.0,) * 3, 3, 'vector')
-        self._buf = lay.buf
+        self._buf, (self._at,) = _template('Vector3Stamped', frame_id,
+                                           blocks=(('vector', (0.0,) * 3, 3),))
 
     def encode(self, sec: int, nanosec: int, vector: Sequence[float]) -> bytes:
         """The message stamped ``(sec, nanosec)`` holding ``vector`` (x, y, z).
@@ -513,11 +530,7 @@ class JointStateEncoder:
 
     def __init__(self, frame_id: str, name: Sequence[str], position: bool = True,
                  velocity: bool = True, effort: bool = True) -> None:
-        lay = _Layout('JointState')
-        lay.header(frame_id)
-        lay.u32(len(name))
-        for i, joint in enumerate(name):
-            lay.string(joint, f'name[{i}]')
+        lay = _joint_names(frame_id, name)
         n = len(name)
         estimate = lay.rel  # Fast DDS's size estimate aligns every float sequence
         self._at: list[int | None] = []
@@ -794,11 +807,7 @@ class JointStateDecoder:
     __slots__ = ('_prefix', '_end', '_name', '_frame_id', '_layouts', '_last')
 
     def __init__(self, frame_id: str, name: Sequence[str]) -> None:
-        lay = _Layout('JointState')
-        lay.header(frame_id)
-        lay.u32(len(name))
-        for i, joint in enumerate(name):
-            lay.string(joint, f'name[{i}]')
+        lay = _joint_names(frame_id, name)
         self._prefix = bytes(lay.buf[12:])
         self._end = len(lay.buf)
         self._name = tuple(name)

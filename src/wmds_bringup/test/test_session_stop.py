@@ -9,13 +9,12 @@ whole-graph test).
 from __future__ import annotations
 
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 from wmds_bringup.graph_testing import RUN_ID_ENV, Session
+from wmds_common.testing import pid_gone
 
 RUNNER = r"""
 import os, signal, subprocess, sys, time
@@ -26,19 +25,6 @@ node = subprocess.Popen([sys.executable, '-c',
 print(f'node {node.pid}', flush=True)
 time.sleep(300)
 """
-
-
-def _gone(pid: int, timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-        except OSError:
-            return True
-        if state in 'ZX':
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_stop_ends_a_deaf_runner_and_the_node_in_its_own_session() -> None:
@@ -54,7 +40,7 @@ def test_stop_ends_a_deaf_runner_and_the_node_in_its_own_session() -> None:
         node = int(line.split()[1])
         code = session.stop(grace=1.0)
         assert code == -signal.SIGKILL
-        assert _gone(node), f'the node (pid {node}) outlived Session.stop'
+        assert pid_gone(node), f'the node (pid {node}) outlived Session.stop'
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

@@ -12,7 +12,8 @@ from pathlib import Path
 import subprocess
 import sys
 import textwrap
-import time
+
+from wmds_common.testing import pid_gone
 
 CONFTEST = """
 from wmds_common.testing import ProcessGuard
@@ -73,19 +74,6 @@ def _pids(tmp: Path, tag: str) -> list[int]:
     return [int(x) for x in path.read_text().split()] if path.is_file() else []
 
 
-def _gone(pid: int, timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-        except OSError:
-            return True
-        if state in 'ZX':
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def test_a_leaked_process_errors_its_test_and_is_killed(tmp_path: Path) -> None:
     result = _run(tmp_path, """
         def test_leaks():
@@ -111,7 +99,7 @@ def test_a_leaked_process_errors_its_test_and_is_killed(tmp_path: Path) -> None:
         (pid,) = _pids(tmp_path, tag)
         assert f'ERROR test_inner.py::{test} - ' in out, out
         assert f'plant (pid {pid}) started by test_inner.py::{test}' in out, out
-        assert _gone(pid), f'{tag}: pid {pid} still runs after the guard'
+        assert pid_gone(pid), f'{tag}: pid {pid} still runs after the guard'
     assert 'test_clean' not in out.split('short test summary')[1].split('PASSED')[0], out
 
 
@@ -142,7 +130,7 @@ def test_a_module_fixture_may_outlive_a_test_not_its_module(tmp_path: Path) -> N
     assert 'ERROR test_inner.py::test_two - ' in out, out
     assert f'plant (pid {pid}) started by test_inner.py' in out, out
     assert 'started by test_inner.py::' not in out, out   # owned by the module, not a test
-    assert _gone(pid)
+    assert pid_gone(pid)
 
 
 def test_the_reaper_kills_what_a_dead_pytest_left(tmp_path: Path) -> None:
@@ -155,7 +143,7 @@ def test_the_reaper_kills_what_a_dead_pytest_left(tmp_path: Path) -> None:
     """)
     (pid,) = _pids(tmp_path, 'orphan')
     assert result.returncode == 3, result.stdout + result.stderr
-    assert _gone(pid), f'pid {pid} still runs after its pytest died'
+    assert pid_gone(pid), f'pid {pid} still runs after its pytest died'
 
 
 def test_a_test_stuck_where_pytest_timeout_cannot_reach_is_ended(tmp_path: Path) -> None:
@@ -176,4 +164,4 @@ def test_a_test_stuck_where_pytest_timeout_cannot_reach_is_ended(tmp_path: Path)
     (pid,) = _pids(tmp_path, 'stuck')
     assert result.returncode == 1, out
     assert 'Timeout (0:00:03)!' in out and 'in test_stuck' in out, out
-    assert _gone(pid), f'pid {pid} still runs after its pytest was ended'
+    assert pid_gone(pid), f'pid {pid} still runs after its pytest was ended'

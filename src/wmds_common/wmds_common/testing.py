@@ -39,7 +39,7 @@ from .background import BackgroundNode
 from .topics import STREAM_QOS
 
 __all__ = ['graph_env', 'unique_domain_id', 'unique_can_channel', 'Probe', 'ProcessGuard',
-           'TestProcess', 'processes_with', 'session_processes', 'stop_processes',
+           'TestProcess', 'pid_gone', 'processes_with', 'session_processes', 'stop_processes',
            'SESSION_ENV', 'OWNER_ENV']
 
 _rng = random.Random(os.getpid() ^ time.time_ns())
@@ -236,6 +236,17 @@ def _stat(pid: int) -> tuple[str, int, int] | None:
         return None
     fields = text.rsplit(')', 1)[1].split()
     return fields[0], int(fields[2]), int(fields[19])
+
+
+def pid_gone(pid: int, timeout: float = 20.0) -> bool:
+    """Whether ``pid`` is gone (or a zombie) within ``timeout`` s, polled every 50 ms."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        stat = _stat(pid)
+        if stat is None or stat[0] in 'ZX':
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def _name(words: list[str]) -> str:

@@ -45,6 +45,7 @@ Publications
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import sys
 from typing import Any
@@ -184,14 +185,30 @@ class MotionControlNode(WmdsNode):
         if taken is not None:
             self._on_imu(taken[0])
 
-    def _on_odom(self, data: bytes) -> None:
+    def _state_sample(self, topic: str, decode: Callable[[bytes], Any],
+                      data: bytes) -> tuple[Any, float] | None:
+        """The decoded message and its stamp [s], or None (malformed: dropped)."""
         try:
-            msg = decode_odometry(data)
+            msg = decode(data)
         except CdrError as exc:
-            self._drop('bad_state', f'/wmds/odom: {exc}: sample dropped')
-            return
+            self._drop('bad_state', f'{topic}: {exc}: sample dropped')
+            return None
         sec, nanosec = msg.header.stamp
-        t = sec + nanosec * 1e-9
+        return msg, sec + nanosec * 1e-9
+
+    def _out_of_order(self, topic: str, t: float, previous: tuple[float, ...] | None) -> bool:
+        """Whether stamp ``t`` [s] is before the ``previous`` sample's (then it is dropped)."""
+        if previous is not None and t < previous[0]:
+            self._drop('bad_state', f'{topic} stamp {t:.6f} s before the previous one '
+                       f'{previous[0]:.6f} s: sample dropped')
+            return True
+        return False
+
+    def _on_odom(self, data: bytes) -> None:
+        sample = self._state_sample('/wmds/odom', decode_odometry, data)
+        if sample is None:
+            return
+        msg, t = sample
         qx, qy, qz, qw = msg.orientation
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         values = (msg.linear[0], msg.linear[1], msg.angular[2], yaw)
@@ -201,20 +218,15 @@ class MotionControlNode(WmdsNode):
             self._drop('bad_state', f'/wmds/odom not finite (twist {values[:3]}, yaw {yaw}): '
                        'sample dropped')
             return
-        if self._odom is not None and t < self._odom[0]:
-            self._drop('bad_state', f'/wmds/odom stamp {t:.6f} s before the previous one '
-                       f'{self._odom[0]:.6f} s: sample dropped')
+        if self._out_of_order('/wmds/odom', t, self._odom):
             return
         self._odom = (t, *values)
 
     def _on_imu(self, data: bytes) -> None:
-        try:
-            msg = decode_imu(data)
-        except CdrError as exc:
-            self._drop('bad_state', f'/wmds/imu: {exc}: sample dropped')
+        sample = self._state_sample('/wmds/imu', decode_imu, data)
+        if sample is None:
             return
-        sec, nanosec = msg.header.stamp
-        t = sec + nanosec * 1e-9
+        msg, t = sample
         la = msg.linear_acceleration
         values = (la[0], la[1], msg.angular_velocity[2])
         isfinite = math.isfinite
@@ -222,9 +234,7 @@ class MotionControlNode(WmdsNode):
             self._drop('bad_state', f'/wmds/imu not finite (a_x, a_y, yaw rate = {values}): '
                        'sample dropped')
             return
-        if self._imu is not None and t < self._imu[0]:
-            self._drop('bad_state', f'/wmds/imu stamp {t:.6f} s before the previous one '
-                       f'{self._imu[0]:.6f} s: sample dropped')
+        if self._out_of_order('/wmds/imu', t, self._imu):
             return
         self.yaw_accel.update(t, values[2])
         self._imu = (t, *values)

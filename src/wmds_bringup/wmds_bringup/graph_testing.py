@@ -56,6 +56,12 @@ __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'ser
 #: most). Until the graph was made cheap (issue 14) they ran at x10.
 TEST_TIMEOUT_FACTOR = 2.0
 
+#: Environment marker of one session's processes (the runner and every node it starts).
+RUN_ID_ENV = 'WMDS_RUN_ID'
+
+#: Seconds the runner gets for its ordered stop after SIGINT (:meth:`Session.stop`).
+STOP_GRACE = 30.0
+
 #: Sessions of one test at most, when the machine stalls (see the module's docstring).
 SESSION_ATTEMPTS = 3
 

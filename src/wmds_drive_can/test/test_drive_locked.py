@@ -39,3 +39,21 @@ def test_nothing_is_cleared_without_a_latched_can_timeout() -> None:
         for feedback in ([Feedback() for _ in range(6)], peak_current):
             frames = ctl.tick(t + 0.1 * k, True, feedback)
             assert all(f.data != clear for f in frames)
+
+
+def test_reconfigure_sends_every_start_up_write_again_lock_first() -> None:
+    """A bus that failed and is back: the lost cyclic requests are requested again."""
+    ctl, t = _locked_controller()
+    first = ctl.startup_slots()
+    ctl.reconfigure('test: bus back')
+    assert ctl.phase == Phase.CONFIGURING
+    assert ctl.events[-1] == 'start-up writes again: test: bus back'
+    sent = []
+    while ctl.phase == Phase.CONFIGURING and t < 10.0:
+        frames = ctl.tick(t, True, [Feedback() for _ in range(6)])
+        if frames:
+            sent.append(frames)
+        t += 0.005
+    assert ctl.phase == Phase.LOCKED
+    assert sent == first
+    assert [f.data for f in sent[0]] == [bamocar.encode_command(Reg.MODE, bamocar.MODE_LOCK)] * 6

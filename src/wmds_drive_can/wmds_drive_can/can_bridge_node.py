@@ -100,6 +100,7 @@ class CanBridgeNode(WmdsNode):
         self._cmds = 0
         self._last_stamp = -math.inf
         self._events_logged = 0
+        self._link_was_down = False   # the bus failed since the last start-up writes
         self.link = CanLink(self.params, [inv.tx_id for inv in self.cfg.inverters.inverters],
                             self._on_frame, self._ros_now, self.params['bus_retry_min'],
                             self.params['bus_retry_max'])
@@ -191,6 +192,11 @@ class CanBridgeNode(WmdsNode):
         """The working loop, on a wheel_cmd (its stamp given) or in a gap (None)."""
         c = self.controller
         self.link.receive()
+        if not self.link.connected:
+            self._link_was_down = True
+        elif self._link_was_down:
+            self._link_was_down = False
+            c.reconfigure('the CAN bus is back after failing (frames were dropped)')
         feedback = self._store.snapshot()
         if stamp is not None:
             if c.sends_on_command:

@@ -105,6 +105,11 @@ class CanLink:
         self._retry_at = -1e9     # monotonic time before which batches are dropped
         self._msg = can.Message(is_extended_id=False, dlc=0)
 
+    @property
+    def connected(self) -> bool:
+        """The bus is open and the last send succeeded (cheaper than :meth:`stats`)."""
+        return self._connected
+
     # -- life cycle ----------------------------------------------------------------------
 
     def start(self) -> CanLink:

@@ -602,6 +602,21 @@ class DriveController:
         positions, velocities, efforts = joint_state(feedback, self.cfg)
         return positions[3 + k], velocities[3 + k], efforts[3 + k]
 
+    def reconfigure(self, why: str) -> None:
+        """Start again from the start-up writes: lock, cyclic requests, CAN time-out.
+
+        For a bus that failed and is back (:class:`~wmds_drive_can.canlink.CanLink`
+        drops the frames of a failing bus): the cyclic requests or the lock may have
+        been lost, and an inverter whose CAN time-out ran out has disabled itself.
+        Locking first is the safe start; the enable sequence follows as after a
+        start-up.
+        """
+        self.phase = Phase.CONFIGURING
+        self.step = None
+        self._slots = self.startup_slots()
+        self._last_write = -math.inf
+        self._log(f'start-up writes again: {why}')
+
     # the sequence --------------------------------------------------------------------
 
     def _emit_slot(self, t: float) -> list[Frame]:

@@ -11,7 +11,8 @@ which then counted as missed cycles. Here it is one process under SCHED_FIFO
 
 Receive times are the interface's own (kernel stamps for socketcan,
 wmds_multicast and udp_multicast). It opens the bus without filters: on
-wmds_multicast that is every block's socket, all frames. On SIGINT/SIGTERM it writes them as JSON to ``--out``::
+wmds_multicast that is every block's socket, all frames. On SIGINT/SIGTERM it
+writes them as JSON to ``--out``::
 
     python -m wmds_bringup.can_sniffer --interface wmds_multicast --channel 239.74.1.2
         --torque-id 0x201 --out sniff.json     (one line)

@@ -22,9 +22,9 @@ file (:class:`wmds_bringup.core.bag.BagWriter`), closes a chunk and hands it to
 the OS (and the disk, ``fsync``) every ``flush_period``, so a crash or kill -9
 loses at most about that much. SIGINT/SIGTERM close the file with its index,
 summary and rosbag2 metadata. A message that finds ``queue_size`` messages waiting
-for the writer is dropped and counted (per topic, on /diagnostics, WARN). A file that cannot be written is an ERROR. The
-heartbeat comes from the taker's loop, and only while the writer's loop is
-alive too.
+for the writer is dropped and counted (per topic, on /diagnostics, WARN). A file
+that cannot be written is an ERROR. The heartbeat comes from the taker's loop, and
+only while the writer's loop is alive too.
 
 Parameters
 ----------

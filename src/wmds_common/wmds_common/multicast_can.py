@@ -17,12 +17,19 @@ one per block of CAN ids:
 - a standard (11-bit) id goes to block ``id >> 4`` (0-127: 16 ids a block);
 - an extended (29-bit) id goes to block ``128 + ((id >> 4) & 0xF)`` (128-143).
 
-Block ``b`` is UDP port ``port + b`` (``port`` 43200 by default, so 43200-43343;
-``udp_multicast`` uses 43113). A bus opens one receive socket for each block its
-``can_filters`` can match (no filters: all 144, the bench's sniffer), so the kernel
-never queues, and Python never reads, a frame of another block. One id always maps
-to one socket: frames of one id arrive in the order they were sent (as on a real
-bus; frames of different ids may interleave differently in different receivers).
+Block ``b`` is UDP port ``port + b`` (``port`` 29960 by default, so 29960-30103;
+``udp_multicast`` uses 43113). The ports lie below Linux's ephemeral range
+(32768-60999): a socket bound to port 0 anywhere on the machine (a bus's own send
+socket, Fast DDS's) may get a port in that range, and bound to INADDR_ANY without
+``SO_REUSEADDR`` it makes the bind of a block socket fail with EADDRINUSE (seen in
+CI with the first choice, 43200). They also lie in a gap of DDS's port map (7400 +
+250 domain + offsets: domain 90 takes 29900 upwards, two ports per participant from
+29910, so up to 25 participants of domain 90 leave them free). A bus opens one
+receive socket for each block its ``can_filters`` can match (no filters: all 144,
+the bench's sniffer), so the kernel never queues, and Python never reads, a frame
+of another block. One id always maps to one socket: frames of one id arrive in the
+order they were sent (as on a real bus; frames of different ids may interleave
+differently in different receivers).
 Inside a block the filters are applied in software, before a
 :class:`can.Message` is built, with python-can's matching rule exactly
 (:meth:`can.BusABC.set_filters`); :meth:`_recv_internal` reports
@@ -92,7 +99,7 @@ __all__ = ['BLOCKS', 'DEFAULT_PORT', 'FRAME', 'WmdsMulticastBus', 'block_of',
 _log = logging.getLogger(__name__)
 
 #: The first UDP port of a channel's blocks (block ``b`` is ``DEFAULT_PORT + b``).
-DEFAULT_PORT = 43200
+DEFAULT_PORT = 29960
 #: Standard-id blocks (``id >> 4``).
 STD_BLOCKS = 128
 #: Extended-id blocks (``128 + ((id >> 4) & 0xF)``).

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from mca_reference_cases import CASES, FIELDS, run_case  # noqa: E402
+from mca_reference_cases import CASES, FIELDS, run_case  # noqa: E402, I100
 
 REFERENCE = Path(__file__).with_name('data') / 'mca_reference.npz'
 

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from mca_reference_cases import CASES, FIELDS, run_case  # noqa: E402
+from mca_reference_cases import CASES, FIELDS, run_case  # noqa: E402, I100
 
 import wmds_mca.core.mca as core  # noqa: E402
 

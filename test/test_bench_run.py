@@ -60,5 +60,7 @@ def test_a_short_bench_measures_every_figure_from_its_own_source(tmp_path: Path)
     assert figures['platform_stall_threshold_ms'] == pytest.approx(2.5)
     assert set(figures['cpu_percent']) == set(NODES)
     assert all(v > 0.0 for v in figures['cpu_percent'].values()), figures['cpu_percent']
+    assert figures['cpu_cores_total'] == pytest.approx(
+        sum(figures['cpu_percent'].values()) / 100.0)
     assert figures['recorder_dropped'] == 0
     assert result['offline_speed_x_realtime'] > 1.0

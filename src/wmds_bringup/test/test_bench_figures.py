@@ -29,6 +29,7 @@ def test_counts_add_up_the_worst_p99_is_kept_and_means_are_weighted_by_window() 
     assert out['latency_input_to_can_p99_ms'] == 6.0
     assert out['latency_input_to_can_p50_ms'] == pytest.approx((200.0 + 900.0) / 400.0)
     assert out['cpu_percent']['mca'] == pytest.approx((1000.0 + 6000.0) / 400.0)
+    assert out['cpu_cores_total'] == pytest.approx(sum(out['cpu_percent'].values()) / 100.0)
     assert out['session_ends'] == ['tripped: heartbeat lost', 'complete']
     assert out['session_exit_code'] == 0 and 'session_problem' not in out
 

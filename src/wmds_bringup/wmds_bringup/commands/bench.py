@@ -367,6 +367,7 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     figures['cpu_percent'] = {n: 100.0 * (marks['cpu1'][n] - marks['cpu0'][n])
                               / marks['cpu_window']
                               for n in marks['cpu0']}
+    figures['cpu_cores_total'] = cpu_cores_total(figures['cpu_percent'])
     dropped = marks['recorder'].get('dropped_total')
     if dropped is not None:
         figures['recorder_dropped'] = int(dropped)
@@ -420,7 +421,17 @@ def combine_sessions(sessions: list[dict[str, Any]]) -> dict[str, Any]:
     if total > 0:
         out['cpu_percent'] = {n: sum(f.get('cpu_percent', {}).get(n, 0.0) * f['window_s']
                                      for f in measured) / total for n in nodes}
+        out['cpu_cores_total'] = cpu_cores_total(out['cpu_percent'])
     return out
+
+
+def cpu_cores_total(cpu_percent: dict[str, float]) -> float:
+    """The seven nodes' CPU together [cores] from their % of one core (cli.md's key).
+
+    >>> cpu_cores_total({'mca': 7.5, 'plant': 17.5})
+    0.25
+    """
+    return sum(cpu_percent.values()) / 100.0
 
 
 def measure_through_stalls(rate: float, duration: float, profile_name: str, verbose: bool,
@@ -529,6 +540,8 @@ def print_table(result: dict[str, Any]) -> None:
     for n in nodes:
         print(f'{"CPU " + n + " [% core]":<{width}}'
               + ''.join(f'{_fmt(rates[c].get("cpu_percent", {}).get(n)):>14}' for c in cols))
+    print(f'{"CPU of the nodes [cores]":<{width}}'
+          + ''.join(f'{_fmt(rates[c].get("cpu_cores_total")):>14}' for c in cols))
     for c in cols:
         if rates[c].get('session_problem'):
             print(f'{c} Hz session: {rates[c]["session_problem"]}')
@@ -572,7 +585,8 @@ def main(args: argparse.Namespace) -> int:
     first = result['rates'][f'{rates[0]:g}']
     for key in ('latency_input_to_can_p50_ms', 'latency_input_to_can_p99_ms',
                 'latency_input_to_can_max_ms', 'floor_p50_ms', 'floor_p99_ms',
-                'missed_cycles', 'can_frames_per_s', 'can_bus_load_pct', 'recorder_dropped'):
+                'missed_cycles', 'can_frames_per_s', 'can_bus_load_pct', 'recorder_dropped',
+                'cpu_cores_total', 'cpu_percent'):
         if key in first:
             result[key] = first[key]
     print_table(result)

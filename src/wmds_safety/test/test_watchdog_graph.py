@@ -241,8 +241,13 @@ def test_plant_or_bridge_killed_or_frozen(graph: Graph, victim: str, sig: int) -
     _drive(graph, ('plant',) if victim == 'plant' else ('plant', 'can_bridge'))
     graph.procs[victim].signal(sig)
     s = graph.wait_state(lambda s: s['state'] == 'TRIPPED')
-    # the plant is also the relay module: its status may stop first (missing_status)
-    assert s['trip_cause'] in ('heartbeat_lost', 'missing_status'), s
+    # The plant is also the relay module and the odometry: its status or its odometry
+    # may be found missing first (missing_status, stale_state; seen once in CI, when
+    # the watchdog's loop came late and found every one of them run out at once).
+    # Whatever came first, the lost heartbeat must be named (below).
+    first = ('heartbeat_lost', 'missing_status') + (('stale_state',) if victim == 'plant'
+                                                    else ())
+    assert s['trip_cause'] in first, s
     graph.wait_state(lambda s: f'heartbeat lost: {victim}' in s['trip_message']
                      + s['later_causes'])
     assert graph.probe.wait_latest(graph.stops, lambda m: m.data is True, 10.0)

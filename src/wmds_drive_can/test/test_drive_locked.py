@@ -1,24 +1,13 @@
 """The bridge's sequencing while locked (pure core, time passed in)."""
 
-from wmds_common.core.profiles import load_profile
 from wmds_drive_can.core import bamocar
 from wmds_drive_can.core.bamocar import Reg
-from wmds_drive_can.core.drive import BridgeConfig, DriveController, Feedback, Phase
-
-
-def _locked_controller() -> tuple[DriveController, float]:
-    cfg = BridgeConfig.from_params(load_profile('prototype').for_node('can_bridge'))
-    ctl = DriveController(cfg, 0.0)
-    t = 0.0
-    while ctl.phase == Phase.CONFIGURING and t < 5.0:
-        ctl.tick(t, True, [Feedback() for _ in range(6)])
-        t += 0.005
-    assert ctl.phase == Phase.LOCKED
-    return ctl, t
+from wmds_drive_can.core.drive import Feedback, Phase
+from wmds_drive_can.testing import locked_controller
 
 
 def test_latched_errors_are_cleared_while_locked_and_not_more_often_than_the_retry() -> None:
-    ctl, t = _locked_controller()
+    ctl, t = locked_controller()
     feedback = [Feedback() for _ in range(6)]
     feedback[2].apply(Reg.ERRORS, 1 << 3, t)   # BUS_TIMEOUT latched on traction_3
     frames = ctl.tick(t, True, feedback)
@@ -31,7 +20,7 @@ def test_latched_errors_are_cleared_while_locked_and_not_more_often_than_the_ret
 
 
 def test_nothing_is_cleared_without_a_latched_can_timeout() -> None:
-    ctl, t = _locked_controller()
+    ctl, t = locked_controller()
     clear = bamocar.encode_command(Reg.CLEAR_ERRORS, 0)
     peak_current = [Feedback() for _ in range(6)]
     peak_current[1].apply(Reg.ERRORS, 1 << 9, t)   # a real fault stays latched
@@ -43,7 +32,7 @@ def test_nothing_is_cleared_without_a_latched_can_timeout() -> None:
 
 def test_reconfigure_sends_every_start_up_write_again_lock_first() -> None:
     """A bus that failed and is back: the lost cyclic requests are requested again."""
-    ctl, t = _locked_controller()
+    ctl, t = locked_controller()
     first = ctl.startup_slots()
     ctl.reconfigure('test: bus back')
     assert ctl.phase == Phase.CONFIGURING

@@ -1,15 +1,8 @@
 """status_key: changes exactly when a reader of /drive/status has something new to act on."""
 
-from wmds_common.core.profiles import load_profile
 from wmds_drive_can.core.bamocar import Reg, StatusFlag
-from wmds_drive_can.core.drive import (
-    assess,
-    BridgeConfig,
-    DriveController,
-    Feedback,
-    Phase,
-    status_key,
-)
+from wmds_drive_can.core.drive import assess, Feedback, status_key
+from wmds_drive_can.testing import locked_controller
 
 
 def _replying(t: float) -> list[Feedback]:
@@ -21,19 +14,8 @@ def _replying(t: float) -> list[Feedback]:
     return feedback
 
 
-def _locked() -> tuple[DriveController, float]:
-    cfg = BridgeConfig.from_params(load_profile('prototype').for_node('can_bridge'))
-    ctl = DriveController(cfg, 0.0)
-    t = 0.0
-    while ctl.phase == Phase.CONFIGURING and t < 5.0:
-        ctl.tick(t, True, [Feedback() for _ in range(6)])
-        t += 0.005
-    assert ctl.phase == Phase.LOCKED
-    return ctl, t
-
-
 def test_live_figures_do_not_change_the_key() -> None:
-    ctl, t = _locked()
+    ctl, t = locked_controller()
     feedback = _replying(t)
     key = status_key(feedback, ctl, t)
     feedback[0].apply(Reg.ACTUAL_SPEED, 1234, t + 0.01)
@@ -42,7 +24,7 @@ def test_live_figures_do_not_change_the_key() -> None:
 
 
 def test_enabled_flag_error_and_warning_bits_and_silence_change_the_key() -> None:
-    ctl, t = _locked()
+    ctl, t = locked_controller()
     feedback = _replying(t)
     key = status_key(feedback, ctl, t)
     feedback[1].apply(Reg.STATUS, int(StatusFlag.ENABLED), t + 0.01)
@@ -65,7 +47,7 @@ def test_enabled_flag_error_and_warning_bits_and_silence_change_the_key() -> Non
 
 def test_every_level_change_of_assess_changes_the_key() -> None:
     """Over a walk through replies, errors and silence, equal keys mean equal levels."""
-    ctl, t0 = _locked()
+    ctl, t0 = locked_controller()
     feedback = [Feedback() for _ in range(6)]
     seen: dict[tuple, list[int]] = {}
     t = t0

@@ -19,6 +19,7 @@ from wmds_common.canbus import open_bus
 
 from wmds_drive_can.core import bamocar
 from wmds_drive_can.core.bamocar import Reg
+from wmds_drive_can.core.drive import BridgeConfig, DriveController, Feedback, Phase
 
 
 @dataclass
@@ -147,3 +148,20 @@ class Responder:
         self._stop.set()
         self._thread.join(2.0)
         self.bus.shutdown()
+
+
+def locked_controller(profile: str = 'prototype') -> tuple[DriveController, float]:
+    """A DriveController of ``profile`` run through its start-up writes, and the time then.
+
+    For tests of the pure core: time is passed in, no bus.
+    """
+    from wmds_common.core.profiles import load_profile
+    cfg = BridgeConfig.from_params(load_profile(profile).for_node('can_bridge'))
+    ctl = DriveController(cfg, 0.0)
+    t = 0.0
+    while ctl.phase == Phase.CONFIGURING and t < 5.0:
+        ctl.tick(t, True, [Feedback() for _ in range(6)])
+        t += 0.005
+    if ctl.phase != Phase.LOCKED:
+        raise AssertionError(f'start-up writes not done after {t:.2f} s: {ctl.phase}')
+    return ctl, t

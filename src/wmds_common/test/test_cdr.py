@@ -428,3 +428,16 @@ def test_an_encoder_returns_independent_bytes() -> None:
     first = enc.encode(1, 0, (1.0, 2.0, 3.0))
     enc.encode(2, 0, (4.0, 5.0, 6.0))
     assert cdr.decode_vector3_stamped(first).vector == (1.0, 2.0, 3.0)
+
+
+@SETTINGS
+@given(st.floats(-math.pi + 1e-9, math.pi, allow_nan=False))
+def test_odometry_yaw_is_the_quaternions_rotation_about_z(yaw: float) -> None:
+    """``OdometryData.yaw`` recovers yaw from a unit z rotation, of either sign."""
+    msg = Odometry()
+    q = msg.pose.pose.orientation
+    q.z, q.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    d = cdr.decode_odometry(serialize_message(msg))
+    assert math.isclose(d.yaw, yaw, abs_tol=1e-9)
+    q.z, q.w = -q.z, -q.w                  # the same rotation, the other sign
+    assert math.isclose(cdr.decode_odometry(serialize_message(msg)).yaw, yaw, abs_tol=1e-9)

@@ -7,6 +7,8 @@ import math
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
 
+from .core import geometry
+
 __all__ = ['stamp_seconds', 'seconds_stamp', 'yaw_quaternion', 'quaternion_yaw', 'all_finite']
 
 
@@ -29,7 +31,7 @@ def yaw_quaternion(yaw: float) -> Quaternion:
 
 def quaternion_yaw(q: Quaternion) -> float:
     """Yaw angle [rad] of a quaternion (ZYX convention), in (-π, π]."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return geometry.quaternion_yaw(q.x, q.y, q.z, q.w)
 
 
 def all_finite(*values: float) -> bool:

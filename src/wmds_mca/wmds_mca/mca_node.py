@@ -157,9 +157,7 @@ class McaNode(WmdsNode):
         except CdrError as exc:
             self.health.fault('bad_odom', f'/wmds/odom: {exc}: sample ignored')
             return
-        qx, qy, qz, qw = odom.orientation
-        # wmds_common.msgs.quaternion_yaw, on the decoded tuple
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = odom.yaw
         position, linear = odom.position, odom.linear
         values = (position[0], position[1], yaw, linear[0], linear[1])
         if not all(math.isfinite(v) for v in values):

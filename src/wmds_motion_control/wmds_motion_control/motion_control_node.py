@@ -209,8 +209,7 @@ class MotionControlNode(WmdsNode):
         if sample is None:
             return
         msg, t = sample
-        qx, qy, qz, qw = msg.orientation
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = msg.yaw
         values = (msg.linear[0], msg.linear[1], msg.angular[2], yaw)
         isfinite = math.isfinite
         if not (isfinite(values[0]) and isfinite(values[1]) and isfinite(values[2])

@@ -263,10 +263,9 @@ class WatchdogNode(WmdsNode):
             self._malformed('/wmds/odom', exc)
             return
         stamp = stamp_seconds(odom.header.stamp)
-        qx, qy, qz, qw = odom.orientation
         self.supervisor.odom.on_odom(OdomSample(
             t=t, stamp=stamp, delay=ros_t - stamp, x=odom.position[0], y=odom.position[1],
-            yaw=math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)),
+            yaw=odom.yaw,
             vx=odom.linear[0], vy=odom.linear[1], yaw_rate=odom.angular[2]))
 
     # ---------------------------------------------------------------- the working loop

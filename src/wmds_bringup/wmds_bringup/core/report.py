@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from wmds_common.core.geometry import quaternion_yaw
 from wmds_common.core.vehicle import VehicleParams
 from wmds_motion_control.core import allocation, power
 
@@ -78,10 +79,6 @@ def _stamp_ns(msg: Any, fallback_ns: int) -> int:
     if stamp is not None and (stamp.sec or stamp.nanosec):
         return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
     return int(fallback_ns)
-
-
-def _yaw(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 @dataclass
@@ -173,7 +170,8 @@ def collect(messages: Iterable[Any], topics: Topics) -> SessionData:
         if t == topics.odom:
             p, tw = msg.pose.pose, msg.twist.twist
             data.odom_t.append(data.time(msg, m.log_time_ns))
-            data.odom.append((p.position.x, p.position.y, _yaw(p.orientation),
+            q = p.orientation
+            data.odom.append((p.position.x, p.position.y, quaternion_yaw(q.x, q.y, q.z, q.w),
                               tw.linear.x, tw.linear.y, tw.angular.z))
         elif t == topics.imu:
             a, w = msg.linear_acceleration, msg.angular_velocity

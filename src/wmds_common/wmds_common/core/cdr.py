@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import struct
 from typing import Any
 
+from .geometry import quaternion_yaw
+
 __all__ = [
     'ENCAPSULATION', 'AccelStampedData', 'AccelStampedEncoder', 'CdrError', 'HeaderData',
     'HeaderEncoder', 'ImuData', 'ImuEncoder', 'JointStateData', 'JointStateDecoder',
@@ -152,6 +154,11 @@ class OdometryData:
     linear: tuple[float, ...]
     angular: tuple[float, ...]
     twist_covariance: tuple[float, ...]
+
+    @property
+    def yaw(self) -> float:
+        """Yaw [rad] of ``orientation``, in (-π, π]."""
+        return quaternion_yaw(*self.orientation)
 
 
 @dataclass(frozen=True, slots=True)

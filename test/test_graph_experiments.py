@@ -31,6 +31,13 @@ def _run(tmp: Path, *args: str) -> tuple[int, str, dict[str, Any]]:
     return code, output, json.loads(js.read_text()) if js.is_file() else {}
 
 
+def _relay_opened(topics: dict[str, Any]) -> float:
+    """Log time [s] of the first /safety/relay_closed = false after a true."""
+    flags = [(ts, m.data) for ts, m in topics['/safety/relay_closed']]
+    closed = next(i for i, (_, f) in enumerate(flags) if f)
+    return next(ts for ts, f in flags[closed:] if not f)
+
+
 @pytest.fixture(scope='module')
 def compare_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, dict[str, Any]]:
     return _run(tmp_path_factory.mktemp('compare'), 'compare-setups', '--setups',
@@ -47,6 +54,26 @@ def test_compare_setups_runs_both_and_writes_the_report(compare_run: Any) -> Non
     assert (bag.parent.parent / 'cdf_accel_errors.png').is_file()
 
 
+def test_compare_setups_from_bags_analyses_the_same_sessions_again(compare_run: Any) -> None:
+    """``--from-bags`` runs nothing and gives the figures of the sessions in --out."""
+    _, output, doc = compare_run
+    out = Path(doc['setups']['dynCLC']['bag']).parent.parent
+    js = out.parent / 'again.json'
+    code, text = run_wmds(['compare-setups', '--setups', 'kinOLC,dynCLC', '--from-bags',
+                           '--out', str(out), '--json', str(js)], graph_env(unique_domain_id()),
+                          timeout=300.0)
+    assert code == 0, text
+    assert 'started' not in text and 'ARMED' not in text          # no session ran
+    again = json.loads(js.read_text())
+    for setup, entry in doc['setups'].items():
+        redo = again['setups'][setup]
+        assert redo['exit_code'] is None and redo['bag'] == entry['bag']
+        assert ('trip_cause' in redo) == ('trip_cause' in entry), output
+        for key, value in entry.items():
+            if key.startswith(('accel_error', 'yaw_accel_error')):
+                assert redo[key] == value, key
+
+
 @pytest.mark.parametrize('setup', ['kinOLC', 'dynCLC'])
 def test_compare_setups_quantiles_match_numpy_on_the_bag(compare_run: Any, setup: str) -> None:
     code, output, doc = compare_run
@@ -55,7 +82,12 @@ def test_compare_setups_quantiles_match_numpy_on_the_bag(compare_run: Any, setup
     topics = read_bag(entry['bag'])
     rt, ref = series(topics['/mca/accel_ref'], 'accel.linear.x', 'accel.linear.y')
     it, imu = series(topics['/wmds/imu'], 'linear_acceleration.x', 'linear_acceleration.y')
-    inside = (rt >= it[0]) & (rt <= it[-1])
+    # while the control was in charge: until the watchdog's first /safety/stop after arming
+    flags = [(ts, m.data) for ts, m in topics['/safety/stop']]
+    armed = next(i for i, (_, f) in enumerate(flags) if not f)
+    t_stop = next(ts for ts, f in flags[armed:] if f)
+    inside = (rt >= it[0]) & (rt <= it[-1]) & (rt <= t_stop)
+    assert inside.sum() < rt.size          # the session's end (the runner's trip) is cut
     for j, axis in enumerate(('x', 'y')):
         err = np.abs(ref[inside, j] - np.interp(rt[inside], it, imu[:, j]))
         for key, value in (('mean', err.mean()), ('q90', np.quantile(err, 0.9)),
@@ -74,9 +106,7 @@ def test_estop_figures_match_the_odometry(tmp_path: Path) -> None:
     speed = np.hypot(v[:, 0], v[:, 1])
     # the relay opening from the bag (the first false after a true), the odometry by its
     # header stamps, the integral and the difference quotient computed here
-    flags = [(ts, m.data) for ts, m in topics['/safety/relay_closed']]
-    closed = next(i for i, (_, f) in enumerate(flags) if f)
-    t_open = next(ts for ts, f in flags[closed:] if not f)
+    t_open = _relay_opened(topics)
     i0 = int(np.searchsorted(t, t_open))
     i1 = i0 + int(np.flatnonzero(speed[i0:] < 0.01)[0])
     distance = np.trapezoid(speed[i0 - 1:i1 + 1], t[i0 - 1:i1 + 1]) \

@@ -45,9 +45,22 @@ def _stamp(t: float) -> dict:
     return {'sec': ns // 10**9, 'nanosec': ns % 10**9}
 
 
+def _safety_state(state: str, cause: str = '', message: str = '') -> list:
+    values = [{'key': 'state', 'value': state}]
+    if cause:
+        values += [{'key': 'trip_cause', 'value': cause},
+                   {'key': 'trip_message', 'value': message}]
+    return [{'level': 2 if state == 'TRIPPED' else 0, 'name': 'watchdog', 'message': state,
+             'hardware_id': 'watchdog', 'values': values}]
+
+
 def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = True,
-                     setup: str = 'dynCLC') -> dict:
-    """Write the synthetic session; return the sample count and times."""
+                     setup: str = 'dynCLC', trip_at: float | None = None) -> dict:
+    """Write the synthetic session; return the sample count and times.
+
+    ``trip_at``: the watchdog ARMED at t = 0 and TRIPPED at this time [s]; from then on
+    the measured lateral acceleration is zero (the pads brake, not the control).
+    """
     defs = DefinitionSource(ament_prefixes(sys.prefix))
     n = int(round(LAPS * 2.0 * math.pi * R / V * RATE))
     dt = 1.0 / RATE
@@ -65,10 +78,21 @@ def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = T
             w.add_attachment(T0_NS, T0_NS, 'params/test.yaml', 'application/yaml',
                              f'mca:\n  ros__parameters:\n    tilt_rate_limit: {TILT_LIMIT}\n'
                              .encode())
+        if trip_at is not None:
+            w.write_message('/safety/state', schemas['diagnostic_msgs/msg/DiagnosticArray'], {
+                'header': {'stamp': _stamp(0.0), 'frame_id': ''},
+                'status': _safety_state('ARMED')}, T0_NS, T0_NS)
         for k in range(n):
             t = k * dt
             log = T0_NS + int(round(t * 1e9)) + 1_000_000
             th = omega_yaw * t
+            tripped = trip_at is not None and t >= trip_at
+            if trip_at is not None and k == int(math.ceil(trip_at * RATE)):
+                trip_log = T0_NS + int(round(trip_at * 1e9))
+                w.write_message('/safety/state', schemas['diagnostic_msgs/msg/DiagnosticArray'], {
+                    'header': {'stamp': _stamp(trip_at), 'frame_id': ''},
+                    'status': _safety_state('TRIPPED', 'over_speed', 'over-speed')},
+                    trip_log, trip_log)
             header = {'stamp': _stamp(t), 'frame_id': 'odom'}
             w.write_message('/wmds/odom', schemas['nav_msgs/msg/Odometry'], {
                 'header': header, 'child_frame_id': 'base_link',
@@ -86,7 +110,8 @@ def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = T
                 'orientation_covariance': [-1.0] + [0.0] * 8,
                 'angular_velocity': {'x': 0.0, 'y': 0.0, 'z': omega_yaw},
                 'angular_velocity_covariance': [0.0] * 9,
-                'linear_acceleration': {'x': 0.0, 'y': V * V / R, 'z': GRAVITY},
+                'linear_acceleration': {'x': 0.0, 'y': 0.0 if tripped else V * V / R,
+                                        'z': GRAVITY},
                 'linear_acceleration_covariance': [0.0] * 9}, log, log)
             phase = 2.0 * math.pi * STEER_FREQ * t
             steer = [0.3 + STEER_AMP * math.sin(phase)] * 3
@@ -121,11 +146,7 @@ def write_circle_bag(path, vehicle_record: bool = True, attach_profile: bool = T
         end = (n - 1) * dt
         w.write_message('/safety/state', schemas['diagnostic_msgs/msg/DiagnosticArray'], {
             'header': {'stamp': _stamp(end), 'frame_id': ''},
-            'status': [{'level': 2, 'name': 'watchdog', 'message': 'TRIPPED',
-                        'hardware_id': 'watchdog', 'values': [
-                            {'key': 'state', 'value': 'TRIPPED'},
-                            {'key': 'trip_cause', 'value': 'geofence'},
-                            {'key': 'trip_message', 'value': 'geofence: 0.5 m outside'}]}]},
+            'status': _safety_state('TRIPPED', 'geofence', 'geofence: 0.5 m outside')},
             T0_NS + int(end * 1e9) + 2_000_000)
         w.finish()
     return {'n': n, 'dt': dt}
@@ -199,6 +220,20 @@ def test_acceleration_errors_are_the_known_offsets(circle):
                                ('yaw_accel_error', REF_OFFSET[2], 'radps2')):
         for stat in ('mean', 'q90', 'q99'):
             assert keys[f'{axis}_{stat}_{unit}'] == pytest.approx(offset, abs=1e-6)
+
+
+def test_acceleration_errors_end_where_the_watchdog_tripped(tmp_path):
+    """After the trip the pads brake: those samples are not the control's errors."""
+    bag = tmp_path / 'tripped.mcap'
+    info = write_circle_bag(bag, trip_at=10.0025)   # between two samples
+    out = tmp_path / 'report'
+    assert wmds(['report', str(bag), '--out', str(out)]) == 0
+    keys = json.loads((out / 'summary.json').read_text())
+    for stat in ('mean', 'q90', 'q99'):     # the a_y offset alone, not V²/R of the braking
+        assert keys[f'accel_error_y_{stat}_mps2'] == pytest.approx(REF_OFFSET[1], abs=1e-6)
+    assert keys['trip_cause'] == 'over_speed'
+    left_out = info['n'] - int(math.ceil(10.0025 * RATE))
+    assert f'{left_out} samples of /mca/accel_ref' in (out / 'report.md').read_text()
 
 
 def test_tilt_violations_latency_and_trip(circle):

@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='folder for the bags, report.md and the PNG figures '
                              '(default: out/compare_setups)')
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the JSON here')
+    parser.add_argument('--from-bags', action='store_true',
+                        help='run nothing: analyse the sessions already in --out (DIR/<set-up>/'
+                             'session.mcap), e.g. after a change of the analysis')
     parser.add_argument('--verbose', dest='quiet', action='store_false',
                         help="print the nodes' output too")
 
@@ -109,6 +112,7 @@ def main(args: argparse.Namespace) -> int:
     """Run ``wmds compare-setups``."""
     from ..core import compare
     from ..graph import ExitCode
+    from ..core.report import MANUAL_TRIP
     from .report import summarize_bag
     try:
         maneuver = compare.maneuver_for_speed(args.speed)
@@ -137,12 +141,15 @@ def main(args: argparse.Namespace) -> int:
         print(f'compare-setups: [{i}/{len(setups)}] {setup} on {maneuver} '
               f'({args.speed:g} m/s)' + (f', {args.duration:g} s' if args.duration else ''),
               flush=True)
-        rc, cause = run_one(args, maneuver, setup, bag)
+        if args.from_bags:
+            rc, cause = None, ''
+        else:
+            rc, cause = run_one(args, maneuver, setup, bag)
         entry: dict[str, Any] = {'exit_code': rc, 'bag': str(bag)}
-        if rc not in (int(ExitCode.OK), int(ExitCode.TRIPPED)):
+        if rc not in (None, int(ExitCode.OK), int(ExitCode.TRIPPED)):
             code = 1
         try:
-            summary, _, _, _ = summarize_bag(bag, None, open_loop_errors=True)
+            summary, data, _, _ = summarize_bag(bag, None, open_loop_errors=True)
         except (FileNotFoundError, ValueError) as exc:
             print(f'compare-setups: {setup}: no analysis: {exc}', file=sys.stderr)
             notes.append(f'{setup}: no analysis ({exc})')
@@ -153,6 +160,9 @@ def main(args: argparse.Namespace) -> int:
         # The runner trips the watchdog for its ordered shutdown: only a trip that
         # ended the session (exit code TRIPPED) is the set-up's.
         trip = cause if rc == int(ExitCode.TRIPPED) else ''
+        if rc is None and data.trip_cause != MANUAL_TRIP:
+            # from the bag: a manual trip is the runner's ordered end (--duration too)
+            trip = data.trip_message or data.trip_cause
         if trip:
             entry['trip_cause'] = str(trip)
         if 'accel_error' in summary.series:

@@ -109,6 +109,8 @@ class SessionData:
     trip_cause: str = ''
     trip_message: str = ''
     done_ns: int | None = None   # log time of the first "manoeuvre done" [ns]
+    armed_seen: bool = False
+    stop_ns: int | None = None   # log time of the first trip after arming (the relay opens) [ns]
     setup: str = ''
     counts: dict[str, int] = field(default_factory=dict)
     start_ns: int | None = None
@@ -217,6 +219,11 @@ MANUAL_TRIP = 'manual_trip'
 def _safety_state(data: SessionData, msg: Any, log_ns: int) -> None:
     for status in msg.status:
         values = {kv.key: kv.value for kv in status.values}
+        state = values.get('state')
+        if state == 'ARMED':
+            data.armed_seen = True
+        elif state == 'TRIPPED' and data.armed_seen and data.stop_ns is None:
+            data.stop_ns = log_ns    # any trip, the session's ordered end included
         if (values.get('trip_cause') == MANUAL_TRIP and data.done_ns is not None
                 and log_ns >= data.done_ns):
             continue  # the ordered end of a session that played to its end
@@ -439,6 +446,14 @@ def _accel_errors(data: SessionData, imu_t: FloatArray, imu: FloatArray, out: Su
     ig = _interp(grid, imu_t, imu)
     yaw_accel = _gradient(ig[:, 2], dt)
     inside = (ref_t >= imu_t[0]) & (ref_t <= imu_t[-1])
+    if data.stop_ns is not None and data.ref_ns is not None:
+        t_stop = (data.stop_ns - data.ref_ns) * 1e-9
+        after = inside & (ref_t > t_stop)
+        if after.any():
+            out.notes.append(f'acceleration errors: {int(after.sum())} samples of /mca/accel_ref '
+                             f'after the watchdog tripped (t = {t_stop:.2f} s) left out: the '
+                             'relay was open and the pads, not the control, braked the base')
+        inside &= ~after
     if inside.sum() < 2:
         out.notes.append('/mca/accel_ref and /wmds/imu do not overlap in time: '
                          'acceleration errors left out')

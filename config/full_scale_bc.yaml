@@ -147,15 +147,18 @@ mca:
     algorithm: ideal
     mpc_rate: 12.5              # QP solves per second; the first step is played out between [Hz]
     mpc_horizon: 16             # prediction steps [-]
-    mpc_step: 0.18              # steps after the first (1/mpc_rate): horizon 2.78 s [s]
+    mpc_step: 0.18              # the second step; each later one mpc_step_growth longer [s]
+    mpc_step_growth: 1.1        # move blocking: horizon 0.08 + 0.18·(1.1^15 - 1)/0.1 = 5.8 s [-]
+    mpc_reference_decay: 1.0    # the newest scaled input decays over the horizon (causal) [s]
     mpc_weight_force: 1.0       # perceived specific force error
     mpc_weight_accel: 0.005     # base acceleration (the tilt is preferred)
-    mpc_weight_tilt_rate: 0.05  # tilt rate
+    mpc_weight_tilt_rate: 0.3   # tilt rate
     mpc_weight_position: 0.004  # washout to the hall's centre
     mpc_weight_velocity: 0.02   # washout to rest
     mpc_weight_tilt: 0.002      # tilt back to level
     mpc_weight_jerk: 0.002      # change of the base acceleration
-    mpc_tilt_accel_limit: 0.3   # |tilt acceleration| <= g · limit [rad/s²]
+    mpc_tilt_rate_limit: 0.099  # |tilt rate| <= g · limit, below the perception threshold [rad/s]
+    mpc_tilt_accel_limit: 0.099 # |tilt acceleration| <= g · limit, below the threshold [rad/s²]
     accel_max: 6.0              # friction-limited base acceleration [m/s²]
     base_speed_max: 12.0        # base speed limit, below the watchdog's max_speed [m/s]
     hall_margin: 0.5            # braking path kept this far inside the geofence [m]

@@ -4,8 +4,9 @@
 workspace-aware :class:`wmds_mca.core.mpc.MpcMca` (same topics, frames, input
 checks; it also reads the hall facts ``workspace_polygon``, ``stop_deceleration``,
 ``detection_latency``, ``geofence_margin`` of the profile's ``/**``). With the MPC,
-/diagnostics carries ``mpc_solve_ms_median`` / ``_max`` / ``_last`` (the step that
-solved, timed here), ``mpc_solves``, ``mpc_infeasible``, ``mpc_iterations``, a WARN
+/diagnostics carries ``mpc_solve_ms_median`` / ``_p99`` / ``_max`` over the last
+250 solves (20 s at 12.5 Hz) and ``_last`` (the step that solved, timed here; updated
+every 25 solves), ``mpc_solves``, ``mpc_infeasible``, ``mpc_iterations``, a WARN
 ``mpc_infeasible`` while the QP has no solution (the base brakes at accel_max) and a
 WARN ``mpc_soft_limit`` while the braking margin or the speed limit needs its slack.
 
@@ -48,6 +49,7 @@ Publications
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import sys
 import time
@@ -63,6 +65,9 @@ import wmds_common.topics as topics
 
 from .core.mca import BaseState, input_problem, Mca, MCA_NODE_SPECS, McaParams, PerceptionMonitor
 from .core.mpc import HALL_SPECS, MPC_SPECS, MpcMca, MpcParams
+
+#: Solve times kept for /diagnostics' median and p99 (20 s at 12.5 Hz).
+SOLVE_WINDOW = 250
 
 __all__ = ['McaNode', 'main']
 
@@ -96,7 +101,8 @@ class McaNode(WmdsNode):
         else:
             self.mpc_params = None
             self.mca = Mca(self.mca_params)
-        self._solve_ms: list[float] = []
+        self._solve_ms: deque[float] = deque(maxlen=SOLVE_WINDOW)
+        self._solves_since = 0
         self.monitor = PerceptionMonitor(self.mca_params.dt)
         p = self.params
         self._max_age = float(p['input_max_age'])
@@ -276,6 +282,7 @@ class McaNode(WmdsNode):
             return
         if mpc.solved:
             self._solve_ms.append(seconds * 1e3)
+            self._solves_since += 1
             # WARN, not ERROR: the cueing degrades in a controlled way (brake, soft
             # limit), the watchdog's geofence stays the safety layer
             if mpc.fallback:
@@ -291,11 +298,13 @@ class McaNode(WmdsNode):
                                  'state (soft limits; the published tilt stays clipped)')
             else:
                 self.health.clear('mpc_soft_limit')
-        if len(self._solve_ms) >= 25:
+        if self._solves_since >= 25:
+            self._solves_since = 0
             times = sorted(self._solve_ms)
-            self._solve_ms.clear()
             self.health.set_value('mpc_solve_ms_last', f'{seconds * 1e3:.3f}')
             self.health.set_value('mpc_solve_ms_median', f'{times[len(times) // 2]:.3f}')
+            p99 = times[min(len(times) - 1, math.ceil(0.99 * len(times)) - 1)]
+            self.health.set_value('mpc_solve_ms_p99', f'{p99:.3f}')
             self.health.set_value('mpc_solve_ms_max', f'{times[-1]:.3f}')
             self.health.set_value('mpc_solves', mpc.solves)
             self.health.set_value('mpc_infeasible', mpc.infeasible)

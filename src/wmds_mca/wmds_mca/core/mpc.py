@@ -92,11 +92,17 @@ MPC_SPECS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('mpc_step', 'float', 'length of the prediction steps after the first [s]',
               default=0.18, lower=0.005, upper=2.0, unit='s', read_only=True),
+    ParamSpec('mpc_step_growth', 'float', 'move blocking: each step after the second is this '
+              'factor longer than the one before [-] (1: equal steps)', default=1.1, lower=1.0,
+              upper=2.0, read_only=True),
+    ParamSpec('mpc_reference_decay', 'float', 'the reference over the horizon: the newest '
+              'scaled vehicle acceleration decaying with this time constant [s] (0: held)',
+              default=1.0, lower=0.0, upper=100.0, unit='s', read_only=True),
     ParamSpec('mpc_weight_force', 'float', 'w_f: specific-force error [1/(m/s²)² s]',
               default=1.0, lower=0.0, upper=1e6, read_only=True),
     ParamSpec('mpc_weight_accel', 'float', 'w_a: base acceleration (prefers tilt)',
               default=0.005, lower=0.0, upper=1e6, read_only=True),
-    ParamSpec('mpc_weight_tilt_rate', 'float', 'w_ω: tilt rate', default=0.05, lower=0.0,
+    ParamSpec('mpc_weight_tilt_rate', 'float', 'w_ω: tilt rate', default=0.3, lower=0.0,
               upper=1e6, read_only=True),
     ParamSpec('mpc_weight_position', 'float', 'w_p: washout to the hall centre [1/m²]',
               default=0.004, lower=0.0, upper=1e6, read_only=True),
@@ -106,9 +112,13 @@ MPC_SPECS: tuple[ParamSpec, ...] = (
               upper=1e6, read_only=True),
     ParamSpec('mpc_weight_jerk', 'float', 'w_j: change of the base acceleration',
               default=0.002, lower=0.0, upper=1e6, read_only=True),
+    ParamSpec('mpc_tilt_rate_limit', 'float', "the MPC's bound of the tilt rate: |τ'| <= g · "
+              'min(limit, tilt_rate_limit) per earth axis [rad/s] (below the perception '
+              'threshold 0.1 rad/s)', default=0.099, lower=0.001, upper=1.0, unit='rad/s',
+              read_only=True),
     ParamSpec('mpc_tilt_accel_limit', 'float', "bound of the tilt acceleration: |τ''| <= "
-              'g · limit [rad/s²] (smooth tilt rate between solves)', default=0.3, lower=0.01,
-              upper=10.0, unit='rad/s²', read_only=True),
+              'g · limit per earth axis [rad/s²] (below the perception threshold 0.1 rad/s²)',
+              default=0.099, lower=0.01, upper=10.0, unit='rad/s²', read_only=True),
     ParamSpec('accel_max', 'float', 'friction-limited base acceleration |a| [m/s²]',
               default=6.0, lower=0.1, upper=30.0, unit='m/s²', read_only=True),
     ParamSpec('base_speed_max', 'float', "base speed limit |v| (below the watchdog's "
@@ -227,14 +237,17 @@ class MpcParams:
     rate: float = 12.5
     horizon: int = 16
     step: float = 0.18
+    step_growth: float = 1.1
+    reference_decay: float = 1.0
     w_force: float = 1.0
     w_accel: float = 0.005
-    w_tilt_rate: float = 0.05
+    w_tilt_rate: float = 0.3
     w_position: float = 0.004
     w_velocity: float = 0.02
     w_tilt: float = 0.002
     w_jerk: float = 0.002
-    tilt_accel_limit: float = 0.3
+    tilt_rate_limit: float = 0.099
+    tilt_accel_limit: float = 0.099
     accel_max: float = 6.0
     base_speed_max: float = 12.0
     hall: Hall | None = None
@@ -265,12 +278,15 @@ class MpcParams:
             raise ConfigError([f'workspace_polygon = {polygon}: the start (0, 0) must lie '
                                'inside the hall'])
         return cls(mca=mca, rate=checked['mpc_rate'], horizon=int(checked['mpc_horizon']),
-                   step=checked['mpc_step'], w_force=checked['mpc_weight_force'],
+                   step=checked['mpc_step'], step_growth=checked['mpc_step_growth'],
+                   reference_decay=checked['mpc_reference_decay'],
+                   w_force=checked['mpc_weight_force'],
                    w_accel=checked['mpc_weight_accel'],
                    w_tilt_rate=checked['mpc_weight_tilt_rate'],
                    w_position=checked['mpc_weight_position'],
                    w_velocity=checked['mpc_weight_velocity'],
                    w_tilt=checked['mpc_weight_tilt'], w_jerk=checked['mpc_weight_jerk'],
+                   tilt_rate_limit=checked['mpc_tilt_rate_limit'],
                    tilt_accel_limit=checked['mpc_tilt_accel_limit'],
                    accel_max=checked['accel_max'], base_speed_max=checked['base_speed_max'],
                    hall=hall, hall_margin=checked['hall_margin'],
@@ -308,6 +324,13 @@ def solve_qp(H: FloatArray, f: FloatArray, A: FloatArray, upper: FloatArray,
     import daqp
     from ctypes import c_double, c_int
 
+    rows = n_bounds + A.shape[0]
+    if not (upper.shape == lower.shape == (rows,) and H.shape == (A.shape[1],) * 2
+            and f.shape == (A.shape[1],) and 0 <= n_bounds <= A.shape[1]):
+        # DAQP reads the arrays by these sizes: a mismatch would read out of bounds
+        raise ValueError(f'QP shapes: H {H.shape}, f {f.shape}, A {A.shape}, upper '
+                         f'{upper.shape}, lower {lower.shape}, n_bounds {n_bounds}: the bounds '
+                         'must have n_bounds + rows of A entries')
     sense = np.zeros(upper.shape[0], dtype=c_int)
     if warm is not None:
         value = np.concatenate((warm[:n_bounds], A @ warm))
@@ -379,10 +402,16 @@ class MpcMca:
         self.dt = params.mca.dt
         n = params.horizon
         h = np.full(n, params.step)
+        h[1:] *= params.step_growth ** np.arange(n - 1)
         h[0] = params.solve_every * self.dt
         t = np.concatenate(([0.0], np.cumsum(h)))
         self._h, self._t, self._n = h, t, n
         self._t_mid = t[:-1] + 0.5 * h
+        tau_r = params.reference_decay
+        # the reference's shape over the horizon: held (1) or decaying from the newest sample
+        # (the first step, the one played out, has the newest sample itself)
+        self._ref_shape = (np.ones(n) if tau_r <= 0.0
+                           else np.exp(-(self._t_mid - self._t_mid[0]) / tau_r))
         # double integrator with inputs held per step: x_k = x0 + x0' t_k + Pp u, x'_k = x0' + Pv u
         Pv = np.tril(np.ones((n, n))) * h[None, :]
         Pp = np.zeros((n, n))
@@ -428,9 +457,73 @@ class MpcMca:
         one = np.ones(n)
         self._ub = np.concatenate((amax * one, lmax * one, amax * one, lmax * one))
         self._lb = -self._ub
-        self._g_rate = g * p.mca.tilt_rate_limit
+        self._g_rate = g * min(p.tilt_rate_limit, p.mca.tilt_rate_limit)
         self._tilt_stop = self._g_rate / (2.0 * lmax)
+        self._build_constraints()
         self.reset()
+
+    def _build_constraints(self) -> None:
+        """The constraint matrix, once: only the hall rows' braking factor β changes per solve.
+
+        Rows (general constraints on z = (a_x, α_x, a_y, α_y) and the slacks σ_h, σ_v, σ_τ):
+        the friction octagon's diagonals (2N, hard), the tilt rate per axis (2N, hard),
+        the tilt and its stopping point τ + c τ' (8N, soft σ_τ), the speed octagon (8N, soft σ_v),
+        the hall's edges (E·N, soft σ_h).
+        """
+        p, n = self.params, self._n
+        Pp, Pv = self._Pp, self._Pv
+        Gp, Gv = self._Gp, self._Gv
+        il_x, il_y = self._il
+        m = 4 * n
+        blocks: list[FloatArray] = [self._accel_rows]
+        for il in (il_x, il_y):
+            block = np.zeros((n, m))
+            block[:, il] = Pv
+            blocks.append(block)
+        n_hard = 4 * n
+        slack: list[FloatArray] = []
+        cs = self._tilt_stop
+        for il in (il_x, il_y):
+            # |τ| <= tilt_max and |τ + c τ'| <= tilt_max: the tilt can stop before its limit
+            for gain in (0.0, cs):
+                for sgn in (1.0, -1.0):
+                    block = np.zeros((n, m))
+                    block[:, il] = sgn * (Pp + gain * Pv)
+                    blocks.append(block)
+                    slack.append(np.tile((0.0, 0.0, -1.0), (n, 1)))
+        r2 = math.sqrt(0.5)
+        self._speed_dirs = ((1.0, 0.0), (0.0, 1.0), (r2, r2), (r2, -r2))
+        for dx, dy in self._speed_dirs:
+            G = dx * Gv[:n] + dy * Gv[n:]
+            for sgn in (1.0, -1.0):
+                blocks.append(sgn * G)
+                slack.append(np.tile((0.0, -1.0, 0.0), (n, 1)))
+        self._hall_start = sum(b.shape[0] for b in blocks)
+        self._hall_p: list[FloatArray] = []
+        self._hall_v: list[FloatArray] = []
+        if p.hall is not None:
+            for nx, ny in p.hall.normals:
+                # n·p_k + β_k n·v_k - σ_h <= b: the β part is filled in per solve
+                self._hall_p.append(nx * Gp[:n] + ny * Gp[n:])
+                self._hall_v.append(nx * Gv[:n] + ny * Gv[n:])
+                blocks.append(self._hall_p[-1].copy())
+                slack.append(np.tile((-1.0, 0.0, 0.0), (n, 1)))
+        A = np.vstack(blocks)
+        S = np.vstack([np.zeros((n_hard, 3))] + slack)
+        self._A = np.ascontiguousarray(np.hstack((A, S)))
+        Hs = np.zeros((m + 3, m + 3))
+        Hs[:m, :m] = self._H
+        Hs[m:, m:] = 2.0 * SLACK_QUADRATIC * np.eye(3)
+        self._Hs = np.ascontiguousarray(Hs)
+        self._bound_ub = np.concatenate((self._ub, np.full(3, 1e6)))
+        self._bound_lb = np.concatenate((self._lb, np.zeros(3)))
+        c8 = math.cos(math.pi / 8.0) * p.accel_max
+        self._accel_diag = np.full(2 * n, c8)
+        n_soft = self._A.shape[0] - n_hard
+        self._lower = np.concatenate((self._bound_lb, -self._accel_diag, np.zeros(2 * n),
+                                      np.full(n_soft, -1e20)))
+        self._room = (p.hall.offsets - p.hall_margin - p.geofence_margin
+                      if p.hall is not None else np.zeros(0))
 
     def reset(self) -> None:
         """Back to rest at the origin: tilt level, no plan, counters zeroed."""
@@ -467,13 +560,13 @@ class MpcMca:
         # the held vehicle acceleration (DS) seen in E at the yaw predicted for each step
         psi = yaw + yaw_rate * self._t_mid
         c, s = np.cos(psi), np.sin(psi)
-        ref_e = (c * ref[0] - s * ref[1], s * ref[0] + c * ref[1])
+        shape = self._ref_shape
+        ref_e = (shape * (c * ref[0] - s * ref[1]), shape * (s * ref[0] + c * ref[1]))
         Gp, Gv = self._Gp, self._Gv        # p_x(k), p_y(k) / v from the accelerations
         centre = p.hall.centre if p.hall is not None else np.zeros(2)
         p_off = np.concatenate((pos[0] - centre[0] + vel[0] * t[1:],
                                 pos[1] - centre[1] + vel[1] * t[1:]))
         v_off = np.concatenate((np.full(n, vel[0]), np.full(n, vel[1])))
-        H = self._H
         f = 2.0 * (p.w_position * self._GpW @ p_off + p.w_velocity * self._GvW @ v_off)
         for axis, (ia, il) in enumerate(((ia_x, il_x), (ia_y, il_y))):
             tau0, rate0 = self._tilt[axis], self._rate[axis]
@@ -483,78 +576,52 @@ class MpcMca:
             f[ia][0] -= 2.0 * p.w_jerk * self._plan_a[axis] / h[0]
             f[il] += 2.0 * (p.w_force * Pm.T @ (W * e0) + p.w_tilt_rate * Pv.T @ (W * rate0)
                             + p.w_tilt * Pp.T @ (W * tau_off))
-        rows: list[FloatArray] = []
-        upper: list[FloatArray] = []
-        lower: list[FloatArray] = []
-        # friction-limited |a| (the octagon's diagonals; the axes are the bounds)
-        rows.append(self._accel_rows)
-        c8 = math.cos(math.pi / 8.0) * p.accel_max
-        upper.append(np.full(2 * n, c8))
-        lower.append(np.full(2 * n, -c8))
-        # hard: the tilt rate |τ'_k| <= g · rate limit per axis (linear within a step)
-        tmax, gr = p.mca.tilt_max_accel, self._g_rate
-        for axis, il in enumerate((il_x, il_y)):
-            block = np.zeros((n, 4 * n))
-            block[:, il] = Pv
-            rows.append(block)
+        # the bounds of the constraint rows built once (_build_constraints), from the state
+        tmax, gr, cs = p.mca.tilt_max_accel, self._g_rate, self._tilt_stop
+        upper: list[FloatArray] = [self._bound_ub, self._accel_diag]
+        lower = self._lower
+        n_bounds = self._bound_ub.shape[0]
+        for axis in (0, 1):
+            # hard: the tilt rate |τ'_k| <= g · rate limit per axis (linear within a step)
             upper.append(np.full(n, gr - self._rate[axis]))
-            lower.append(np.full(n, -gr - self._rate[axis]))
+            lower[n_bounds + (2 + axis) * n:n_bounds + (3 + axis) * n] = -gr - self._rate[axis]
         # soft, with slacks σ_h [m], σ_v [m/s], σ_τ [m/s²] >= 0 at an exact penalty: the
         # hall, the base speed and the tilt. A measured state the plan did not foresee
         # (the base's tracking lag; the grid shifted by a solve period past a tilt
         # that peaks between two sample points) must not make the QP infeasible; when
         # the hard problem is feasible the slacks are zero. The played-out tilt is
         # clipped to ±tilt_max whatever (step).
-        hard = len(rows)
-        slack_cols: list[FloatArray] = []
-        cs = self._tilt_stop
-        for axis, il in enumerate((il_x, il_y)):
+        for axis in (0, 1):
             tau0, rate0 = self._tilt[axis], self._rate[axis]
             off = tau0 + rate0 * t[1:]
-            # |τ_k| <= tilt_max, and τ ± c τ' within ±tilt_max, c = g·rate/(2 α_max): the
-            # rate can be braked at α_max before the limit
+            # |τ_k| <= tilt_max, and the stopping point |τ_k + c τ'_k| <= tilt_max,
+            # c = g·rate/(2 α_max) >= |τ'|/(2 α_max): the rate can be braked at α_max before
+            # the limit
             for gain in (0.0, cs):
                 for sgn in (1.0, -1.0):
-                    block = np.zeros((n, 4 * n))
-                    block[:, il] = sgn * (Pp + sgn * gain * Pv)
-                    rows.append(block)
-                    upper.append(tmax - sgn * (off + sgn * gain * rate0))
-                    lower.append(np.full(n, -1e20))
-                    slack_cols.append(np.tile((0.0, 0.0, -1.0), (n, 1)))
+                    upper.append(tmax - sgn * (off + gain * rate0))
         # base speed (octagon inscribed in the circle of base_speed_max)
         vlim = p.base_speed_max * math.cos(math.pi / 8.0)
-        r2 = math.sqrt(0.5)
-        for dx, dy in ((1.0, 0.0), (0.0, 1.0), (r2, r2), (r2, -r2)):
-            G = dx * Gv[:n] + dy * Gv[n:]
+        for dx, dy in self._speed_dirs:
             v0 = dx * vel[0] + dy * vel[1]
-            for sgn in (1.0, -1.0):
-                rows.append(sgn * G)
-                upper.append(np.full(n, vlim - sgn * v0))
-                lower.append(np.full(n, -1e20))
-                slack_cols.append(np.tile((0.0, -1.0, 0.0), (n, 1)))
+            upper.append(np.full(n, vlim - v0))
+            upper.append(np.full(n, vlim + v0))
+        A = self._A
         if p.hall is not None:
             beta = p.detection_latency + self._speed_hat / (2.0 * p.stop_deceleration)
-            room = p.hall.offsets - p.hall_margin - p.geofence_margin
-            for (nx, ny), b in zip(p.hall.normals, room, strict=True):
-                # n·p_k + β_k n·v_k - σ_h <= b
-                rows.append(nx * Gp[:n] + ny * Gp[n:] + beta[:, None] * (nx * Gv[:n]
-                                                                         + ny * Gv[n:]))
+            row = self._hall_start
+            for (nx, ny), b, Ap, Av in zip(p.hall.normals, self._room, self._hall_p,
+                                           self._hall_v, strict=True):
+                A[row:row + n, :4 * n] = Ap + beta[:, None] * Av
+                row += n
                 n_p0 = nx * pos[0] + ny * pos[1]
                 n_v0 = nx * vel[0] + ny * vel[1]
                 upper.append(b - n_p0 - n_v0 * (t[1:] + beta))
-                lower.append(np.full(n, -1e20))
-                slack_cols.append(np.tile((-1.0, 0.0, 0.0), (n, 1)))
-        A = np.vstack(rows)
-        n_hard = sum(r.shape[0] for r in rows[:hard])
-        S = np.vstack([np.zeros((n_hard, 3))] + slack_cols)
-        A = np.hstack((A, S))
         m = 4 * n
-        Hs = np.zeros((m + 3, m + 3))
-        Hs[:m, :m] = H
-        Hs[m:, m:] = 2.0 * SLACK_QUADRATIC * np.eye(3)
+        Hs = self._Hs
         fs = np.concatenate((f, np.full(3, SLACK_LINEAR)))
-        ub = np.concatenate([self._ub, np.full(3, 1e6), *upper])
-        lb = np.concatenate([self._lb, np.zeros(3), *lower])
+        ub = np.concatenate(upper)
+        lb = lower
         result = solve_qp(Hs, fs, A, ub, lb, m + 3, self._warm)
         self.iterations = result.iterations
         self.solves += 1

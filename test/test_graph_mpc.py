@@ -63,6 +63,10 @@ def test_t_junction_with_the_mpc_stays_in_a_40_m_hall(tmp_path: Path) -> None:
                 values = {kv.key: kv.value for kv in status.values}
                 assert values.get('algorithm', 'mpc') == 'mpc'
                 if 'mpc_solve_ms_median' in values:
-                    solve_ms.append(float(values['mpc_solve_ms_median']))
+                    solve_ms.append((float(values['mpc_solve_ms_median']),
+                                     float(values['mpc_solve_ms_p99'])))
     assert solve_ms, 'no mpc_solve_ms_median of the mca in the bag'
-    assert all(0.0 < v < 40.0 for v in solve_ms)   # below the 40 ms between solves
+    assert all(0.0 < median <= p99 for median, p99 in solve_ms)
+    assert all(v < 40.0 for v, _ in solve_ms)   # below the 40 ms between solves
+    print('mpc solve ms (median, p99 over the last 250 solves), as the session went on:',
+          ', '.join(f'{m:.2f}/{q:.2f}' for m, q in solve_ms))

@@ -13,9 +13,13 @@ The perceived specific force is ``f = a + τ`` (mid-step value of τ). The QP
     Σ_j h_j [w_f |f_j - r_j|² + w_a |a_j|² + w_ω |ω_j|²]
     + Σ_k h_k [w_p |p_k - c|² + w_v |v_k|² + w_τ |τ_k|²] + w_j Σ_j |a_j - a_{j-1}|² / h_j
 
-with r_j the scaled vehicle acceleration ``k · a_V`` of the newest sample, held
-over the horizon (the driver keeps doing what he does) and rotated from `DS`
-into `E` with the yaw predicted at the vehicle's yaw rate; c is the hall's
+with r_j the scaled vehicle acceleration ``k · a_V`` of the newest sample, decaying
+over the horizon as ``exp(-(t_j - t_0) / reference_decay)`` (t_j the middle of step
+j; ``reference_decay = 0``: held) and rotated from `DS` into `E` with the yaw
+predicted at the vehicle's yaw rate: causal, no preview of the drive (vehicle
+accelerations are short; a held one tells the MPC that a braking lasts the whole
+horizon, and it then renders little of the onset). The steps after the first grow
+by ``step_growth`` (move blocking: a longer view with the same unknowns); c is the hall's
 centre (the washout terms pull the base back to it and to rest). Hard limits at
 every predicted step k = 1..N:
 
@@ -26,8 +30,11 @@ every predicted step k = 1..N:
   speed |v̂_k| predicted by the previous solution stays inside;
 - the base speed |v_k| <= base_speed_max and the friction-limited acceleration
   |a_j| <= accel_max (both as inscribed octagons of the circles);
-- the tilt |τ_x|, |τ_y| <= tilt_max_accel (0.4 g) and |ω| <= g · tilt_rate_limit
-  (6 °/s) per axis.
+- the tilt |τ_x|, |τ_y| <= tilt_max_accel (0.4 g), and below the perception
+  thresholds (0.1 rad/s, 0.1 rad/s²): |ω| <= g · min(mpc_tilt_rate_limit,
+  tilt_rate_limit) and |ω'| <= g · mpc_tilt_accel_limit per axis (0.099 each in the
+  profiles), and the tilt's stopping point |τ + c ω| <= tilt_max_accel,
+  c = g · rate limit / (2 g · accel limit).
 
 The QP is solved every ``input_rate / mpc_rate`` input samples (DAQP, dual
 active set, dense; warm-started from the previous solution's active set); between
@@ -48,9 +55,9 @@ Choices where the issue is silent
   analyze` is taken in `DS` and includes that turning.
 - The braking margin is linear in the state with the speed of the previous
   prediction (the "predicted speed"); the ``hall_margin`` absorbs the error.
-- No terminal constraint: the braking margin makes a state that satisfies the
-  hall constraint stoppable by the lifting brake; the horizon (default 3 s) covers
-  a stop at ``accel_max`` from the speeds a 40 m hall allows.
+- No terminal constraint: the braking margin makes every predicted state that
+  satisfies the hall constraint stoppable by the lifting brake; the horizon (5.8 s
+  in the profiles) covers a stop at ``accel_max`` from the speeds a 40 m hall allows.
 """
 
 from __future__ import annotations
@@ -223,6 +230,12 @@ class MpcParams:
         mpc_rate [Hz], mpc_horizon [-], mpc_step [s].
     w_force, w_accel, w_tilt_rate, w_position, w_velocity, w_tilt, w_jerk : float
         Weights (module docstring).
+    step_growth : float >= 1
+        mpc_step_growth: step j >= 1 lasts ``step · step_growth**(j - 1)`` [-].
+    reference_decay : float >= 0
+        mpc_reference_decay: time constant of the reference's decay [s]; 0: held.
+    tilt_rate_limit : float
+        [rad/s]: |τ'| <= g · min(limit, mca.tilt_rate_limit).
     tilt_accel_limit : float
         [rad/s²]: |τ''| <= g · limit.
     accel_max, base_speed_max : float

@@ -153,6 +153,7 @@ mca:
     mpc_weight_force: 1.0       # perceived specific force error
     mpc_weight_accel: 0.005     # base acceleration (the tilt is preferred)
     mpc_weight_tilt_rate: 0.3   # tilt rate
+    mpc_weight_tilt_rate_base: 1.0  # tilt rate seen from the base (E rate - yaw x tilt)
     mpc_weight_position: 0.004  # washout to the hall's centre
     mpc_weight_velocity: 0.02   # washout to rest
     mpc_weight_tilt: 0.002      # tilt back to level

@@ -96,20 +96,22 @@ def _drive(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_unbounded_hall_tracks_the_scaled_acceleration_within_the_stated_bound() -> None:
-    """The drive of :func:`_drive`: |f - a_s| <= 0.4 m/s² after 0.2 s, RMS <= 0.2 m/s².
+    """The drive of :func:`_drive`: |f - a_s| <= 0.6 m/s² after 0.2 s, RMS <= 0.3 m/s².
 
     Not exact even without walls: the washout weights (to the centre, to rest, over the
-    5.8 s horizon) act all the time, and the tilt may take over a sustained demand only
-    below the perception thresholds (its acceleration <= 0.97 m/s⁴); the base renders the
-    rest (measured with the profiles' weights: 0.35 m/s² at most, RMS 0.15 m/s²).
+    5.8 s horizon) act all the time, the tilt may take over a sustained demand only
+    below the perception thresholds (its acceleration <= 0.97 m/s⁴), and in the turn the
+    cost of the tilt rate seen from the base (w_ωb) holds the tilt back; the base renders
+    the rest (measured with the profiles' weights: 0.53 m/s² at most, RMS 0.26 m/s²;
+    without the w_ωb term 0.35 and 0.15).
     """
     mpc = MpcMca(_params(hall=None))
     t = np.arange(0.0, 30.0, DT)
     r = _run(mpc, *_drive(t))
     f = r['accel'] + r['tilt']
     error = np.hypot(f[:, 0] - r['scaled'][:, 0], f[:, 1] - r['scaled'][:, 1])
-    assert np.max(error[t > 0.2]) < 0.4
-    assert float(np.sqrt(np.mean(error ** 2))) < 0.2
+    assert np.max(error[t > 0.2]) < 0.6
+    assert float(np.sqrt(np.mean(error ** 2))) < 0.3
     p = mpc.params
     tilt_rate = np.diff(r['tilt'], axis=0) / DT
     assert np.max(np.abs(r['tilt'])) <= p.mca.tilt_max_accel * math.sqrt(2.0)
@@ -265,3 +267,37 @@ def test_solve_qp_refuses_mismatched_shapes() -> None:
     assert ok.x is not None
     with pytest.raises(ValueError, match='n_bounds'):
         solve_qp(H, f, A, np.ones(4), -np.ones(4), 2)
+
+
+def test_the_cost_of_the_tilt_rate_seen_from_the_base_is_the_stated_sum() -> None:
+    """½ zᵀ H z + fᵀ z of the w_ωb term equals w_ωb Σ h |τ' - ψ̇ J τ|² (up to a constant).
+
+    τ and τ' are integrated here from the tilt accelerations of z with the grid's own
+    step lengths, independently of the condensed matrices.
+    """
+    p = _params(w_tilt_rate_base=0.7)
+    mpc = MpcMca(p)
+    mpc._tilt, mpc._rate = [0.8, -0.3], [0.2, 0.5]
+    psi_dot = 0.4
+    dH, df = mpc._base_rate_cost(psi_dot)
+    n = p.horizon
+    h = np.diff(mpc._t)
+    rng = np.random.default_rng(3)
+
+    def direct(z: np.ndarray) -> float:
+        tau = np.array(mpc._tilt, dtype=float)
+        rate = np.array(mpc._rate, dtype=float)
+        total = 0.0
+        for k in range(n):
+            alpha = np.array((z[n + k], z[3 * n + k]))      # (a_x, α_x, a_y, α_y) blocks
+            tau = tau + rate * h[k] + 0.5 * alpha * h[k] ** 2
+            rate = rate + alpha * h[k]
+            d = rate - psi_dot * np.array((-tau[1], tau[0]))
+            total += h[k] * float(d @ d)
+        return p.w_tilt_rate_base * total
+
+    zero = np.zeros(4 * n + 3)
+    for _ in range(3):
+        z = np.concatenate((rng.normal(size=4 * n), np.zeros(3)))
+        quad = 0.5 * z @ dH @ z + df @ z
+        assert quad == pytest.approx(direct(z) - direct(zero), rel=1e-9, abs=1e-9)

@@ -10,7 +10,7 @@ of lengths h_0 (the solve period) and h (``mpc_step``), inputs held over a step:
 The perceived specific force is ``f = a + τ`` (mid-step value of τ). The QP
 (condensed: the 4N inputs a_x, a_y, ω_x, ω_y are the unknowns) minimises
 
-    Σ_j h_j [w_f |f_j - r_j|² + w_a |a_j|² + w_ω |ω_j|²]
+    Σ_j h_j [w_f |f_j - r_j|² + w_a |a_j|² + w_ω |ω_j|² + w_ωb |ω_j - ψ̇ J τ_j|²]
     + Σ_k h_k [w_p |p_k - c|² + w_v |v_k|² + w_τ |τ_k|²] + w_j Σ_j |a_j - a_{j-1}|² / h_j
 
 with r_j the scaled vehicle acceleration ``k · a_V`` of the newest sample, decaying
@@ -110,6 +110,9 @@ MPC_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('mpc_weight_accel', 'float', 'w_a: base acceleration (prefers tilt)',
               default=0.005, lower=0.0, upper=1e6, read_only=True),
     ParamSpec('mpc_weight_tilt_rate', 'float', 'w_ω: tilt rate', default=0.3, lower=0.0,
+              upper=1e6, read_only=True),
+    ParamSpec('mpc_weight_tilt_rate_base', 'float', 'w_ωb: the tilt rate seen from the base '
+              '(`E` tilt rate minus the yaw turning the tilt, ψ̇ × τ)', default=1.0, lower=0.0,
               upper=1e6, read_only=True),
     ParamSpec('mpc_weight_position', 'float', 'w_p: washout to the hall centre [1/m²]',
               default=0.004, lower=0.0, upper=1e6, read_only=True),
@@ -228,7 +231,7 @@ class MpcParams:
         scaling, yaw_scaling, tilt limits, dt = 1/input_rate, convention.
     rate, horizon, step : float, int, float
         mpc_rate [Hz], mpc_horizon [-], mpc_step [s].
-    w_force, w_accel, w_tilt_rate, w_position, w_velocity, w_tilt, w_jerk : float
+    w_force, w_accel, w_tilt_rate, w_tilt_rate_base, w_position, w_velocity, w_tilt, w_jerk : float
         Weights (module docstring).
     step_growth : float >= 1
         mpc_step_growth: step j >= 1 lasts ``step · step_growth**(j - 1)`` [-].
@@ -255,6 +258,7 @@ class MpcParams:
     w_force: float = 1.0
     w_accel: float = 0.005
     w_tilt_rate: float = 0.3
+    w_tilt_rate_base: float = 1.0
     w_position: float = 0.004
     w_velocity: float = 0.02
     w_tilt: float = 0.002
@@ -296,6 +300,7 @@ class MpcParams:
                    w_force=checked['mpc_weight_force'],
                    w_accel=checked['mpc_weight_accel'],
                    w_tilt_rate=checked['mpc_weight_tilt_rate'],
+                   w_tilt_rate_base=checked['mpc_weight_tilt_rate_base'],
                    w_position=checked['mpc_weight_position'],
                    w_velocity=checked['mpc_weight_velocity'],
                    w_tilt=checked['mpc_weight_tilt'], w_jerk=checked['mpc_weight_jerk'],
@@ -537,6 +542,19 @@ class MpcMca:
                                       np.full(n_soft, -1e20)))
         self._room = (p.hall.offsets - p.hall_margin - p.geofence_margin
                       if p.hall is not None else np.zeros(0))
+        # the tilt rate seen from the base, d = τ' - ψ̇ J τ (E components), J τ = (-τ_y, τ_x):
+        # d = D0 α + ψ̇ D1 α + e; its cost w Σ h |d|² adds H0 + ψ̇ H1 + ψ̇² H2 to the Hessian
+        il_x, il_y = self._il
+        W = np.diag(self._h)
+        D0 = np.zeros((2 * n, m + 3))
+        D1 = np.zeros((2 * n, m + 3))
+        D0[:n, il_x], D0[n:, il_y] = Pv, Pv
+        D1[:n, il_y], D1[n:, il_x] = Pp, -Pp
+        W2 = np.kron(np.eye(2), W)
+        wb = 2.0 * p.w_tilt_rate_base
+        self._base_rate = (D0, D1, W2)
+        self._Hb = (wb * D0.T @ W2 @ D0, wb * (D0.T @ W2 @ D1 + D1.T @ W2 @ D0),
+                    wb * D1.T @ W2 @ D1)
 
     def reset(self) -> None:
         """Back to rest at the origin: tilt level, no plan, counters zeroed."""
@@ -633,6 +651,10 @@ class MpcMca:
         m = 4 * n
         Hs = self._Hs
         fs = np.concatenate((f, np.full(3, SLACK_LINEAR)))
+        if p.w_tilt_rate_base > 0.0:
+            dH, df = self._base_rate_cost(yaw_rate)
+            Hs = Hs + dH
+            fs += df
         ub = np.concatenate(upper)
         lb = lower
         result = solve_qp(Hs, fs, A, ub, lb, m + 3, self._warm)
@@ -660,6 +682,23 @@ class MpcMca:
         self._plan_a = (float(a_e[0, 0]), float(a_e[0, 1]))
         self._plan_l = (float(lam[0, 0]), float(lam[0, 1]))
         return True
+
+    def _base_rate_cost(self, yaw_rate: float) -> tuple[FloatArray, FloatArray]:
+        """Hessian and gradient of w_ωb Σ_k h_k |τ'_k - ψ̇ J τ_k|² over (z, slacks).
+
+        τ, τ' are the `E` tilt and its rate at the grid points k = 1..N, ψ̇ the yaw rate
+        held over the horizon, J τ = (-τ_y, τ_x): the tilt rate seen from the base
+        (the `DS` components' rate of an `E`-fixed tilt, rotated back into `E`). The
+        cost is ½ zᵀ H z + fᵀ z + const.
+        """
+        t = self._t
+        H0, H1, H2 = self._Hb
+        D0, D1, W2 = self._base_rate
+        tx = self._tilt[0] + self._rate[0] * t[1:]
+        ty = self._tilt[1] + self._rate[1] * t[1:]
+        e = np.concatenate((self._rate[0] + yaw_rate * ty, self._rate[1] - yaw_rate * tx))
+        df = 2.0 * self.params.w_tilt_rate_base * ((D0 + yaw_rate * D1).T @ (W2 @ e))
+        return H0 + yaw_rate * H1 + yaw_rate * yaw_rate * H2, df
 
     def _fallback(self, vel: FloatArray) -> None:
         """Brake the base at accel_max towards rest; bring the tilt rate to zero."""

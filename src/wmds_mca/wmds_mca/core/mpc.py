@@ -10,12 +10,16 @@ of lengths h_0 (the solve period) and h (``mpc_step``), inputs held over a step:
 The perceived specific force is ``f = a + τ`` (mid-step value of τ). The QP
 (condensed: the 4N inputs a_x, a_y, ω_x, ω_y are the unknowns) minimises
 
-    Σ_j h_j [w_f |f_j - r_j|² + w_a |a_j|² + w_ω |ω_j|²]
+    Σ_j h_j [w_f |f_j - r_j|² + w_a |a_j|² + w_ω |ω_j|² + w_ωb |ω_j - ψ̇ J τ_j|²]
     + Σ_k h_k [w_p |p_k - c|² + w_v |v_k|² + w_τ |τ_k|²] + w_j Σ_j |a_j - a_{j-1}|² / h_j
 
-with r_j the scaled vehicle acceleration ``k · a_V`` of the newest sample, held
-over the horizon (the driver keeps doing what he does) and rotated from `DS`
-into `E` with the yaw predicted at the vehicle's yaw rate; c is the hall's
+with r_j the scaled vehicle acceleration ``k · a_V`` of the newest sample, decaying
+over the horizon as ``exp(-(t_j - t_0) / reference_decay)`` (t_j the middle of step
+j; ``reference_decay = 0``: held) and rotated from `DS` into `E` with the yaw
+predicted at the vehicle's yaw rate: causal, no preview of the drive (vehicle
+accelerations are short; a held one tells the MPC that a braking lasts the whole
+horizon, and it then renders little of the onset). The steps after the first grow
+by ``step_growth`` (move blocking: a longer view with the same unknowns); c is the hall's
 centre (the washout terms pull the base back to it and to rest). Hard limits at
 every predicted step k = 1..N:
 
@@ -26,8 +30,11 @@ every predicted step k = 1..N:
   speed |v̂_k| predicted by the previous solution stays inside;
 - the base speed |v_k| <= base_speed_max and the friction-limited acceleration
   |a_j| <= accel_max (both as inscribed octagons of the circles);
-- the tilt |τ_x|, |τ_y| <= tilt_max_accel (0.4 g) and |ω| <= g · tilt_rate_limit
-  (6 °/s) per axis.
+- the tilt |τ_x|, |τ_y| <= tilt_max_accel (0.4 g), and below the perception
+  thresholds (0.1 rad/s, 0.1 rad/s²): |ω| <= g · min(mpc_tilt_rate_limit,
+  tilt_rate_limit) and |ω'| <= g · mpc_tilt_accel_limit per axis (0.099 each in the
+  profiles), and the tilt's stopping point |τ + c ω| <= tilt_max_accel,
+  c = g · rate limit / (2 g · accel limit).
 
 The QP is solved every ``input_rate / mpc_rate`` input samples (DAQP, dual
 active set, dense; warm-started from the previous solution's active set); between
@@ -48,9 +55,9 @@ Choices where the issue is silent
   analyze` is taken in `DS` and includes that turning.
 - The braking margin is linear in the state with the speed of the previous
   prediction (the "predicted speed"); the ``hall_margin`` absorbs the error.
-- No terminal constraint: the braking margin makes a state that satisfies the
-  hall constraint stoppable by the lifting brake; the horizon (default 3 s) covers
-  a stop at ``accel_max`` from the speeds a 40 m hall allows.
+- No terminal constraint: the braking margin makes every predicted state that
+  satisfies the hall constraint stoppable by the lifting brake; the horizon (5.8 s
+  in the profiles) covers a stop at ``accel_max`` from the speeds a 40 m hall allows.
 """
 
 from __future__ import annotations
@@ -92,11 +99,20 @@ MPC_SPECS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('mpc_step', 'float', 'length of the prediction steps after the first [s]',
               default=0.18, lower=0.005, upper=2.0, unit='s', read_only=True),
+    ParamSpec('mpc_step_growth', 'float', 'move blocking: each step after the second is this '
+              'factor longer than the one before [-] (1: equal steps)', default=1.1, lower=1.0,
+              upper=2.0, read_only=True),
+    ParamSpec('mpc_reference_decay', 'float', 'the reference over the horizon: the newest '
+              'scaled vehicle acceleration decaying with this time constant [s] (0: held)',
+              default=1.0, lower=0.0, upper=100.0, unit='s', read_only=True),
     ParamSpec('mpc_weight_force', 'float', 'w_f: specific-force error [1/(m/s²)² s]',
               default=1.0, lower=0.0, upper=1e6, read_only=True),
     ParamSpec('mpc_weight_accel', 'float', 'w_a: base acceleration (prefers tilt)',
               default=0.005, lower=0.0, upper=1e6, read_only=True),
-    ParamSpec('mpc_weight_tilt_rate', 'float', 'w_ω: tilt rate', default=0.05, lower=0.0,
+    ParamSpec('mpc_weight_tilt_rate', 'float', 'w_ω: tilt rate', default=0.3, lower=0.0,
+              upper=1e6, read_only=True),
+    ParamSpec('mpc_weight_tilt_rate_base', 'float', 'w_ωb: the tilt rate seen from the base '
+              '(`E` tilt rate minus the yaw turning the tilt, ψ̇ × τ)', default=1.0, lower=0.0,
               upper=1e6, read_only=True),
     ParamSpec('mpc_weight_position', 'float', 'w_p: washout to the hall centre [1/m²]',
               default=0.004, lower=0.0, upper=1e6, read_only=True),
@@ -106,9 +122,13 @@ MPC_SPECS: tuple[ParamSpec, ...] = (
               upper=1e6, read_only=True),
     ParamSpec('mpc_weight_jerk', 'float', 'w_j: change of the base acceleration',
               default=0.002, lower=0.0, upper=1e6, read_only=True),
+    ParamSpec('mpc_tilt_rate_limit', 'float', "the MPC's bound of the tilt rate: |τ'| <= g · "
+              'min(limit, tilt_rate_limit) per earth axis [rad/s] (below the perception '
+              'threshold 0.1 rad/s)', default=0.099, lower=0.001, upper=1.0, unit='rad/s',
+              read_only=True),
     ParamSpec('mpc_tilt_accel_limit', 'float', "bound of the tilt acceleration: |τ''| <= "
-              'g · limit [rad/s²] (smooth tilt rate between solves)', default=0.3, lower=0.01,
-              upper=10.0, unit='rad/s²', read_only=True),
+              'g · limit per earth axis [rad/s²] (below the perception threshold 0.1 rad/s²)',
+              default=0.099, lower=0.01, upper=10.0, unit='rad/s²', read_only=True),
     ParamSpec('accel_max', 'float', 'friction-limited base acceleration |a| [m/s²]',
               default=6.0, lower=0.1, upper=30.0, unit='m/s²', read_only=True),
     ParamSpec('base_speed_max', 'float', "base speed limit |v| (below the watchdog's "
@@ -211,8 +231,14 @@ class MpcParams:
         scaling, yaw_scaling, tilt limits, dt = 1/input_rate, convention.
     rate, horizon, step : float, int, float
         mpc_rate [Hz], mpc_horizon [-], mpc_step [s].
-    w_force, w_accel, w_tilt_rate, w_position, w_velocity, w_tilt, w_jerk : float
+    w_force, w_accel, w_tilt_rate, w_tilt_rate_base, w_position, w_velocity, w_tilt, w_jerk : float
         Weights (module docstring).
+    step_growth : float >= 1
+        mpc_step_growth: step j >= 1 lasts ``step · step_growth**(j - 1)`` [-].
+    reference_decay : float >= 0
+        mpc_reference_decay: time constant of the reference's decay [s]; 0: held.
+    tilt_rate_limit : float
+        [rad/s]: |τ'| <= g · min(limit, mca.tilt_rate_limit).
     tilt_accel_limit : float
         [rad/s²]: |τ''| <= g · limit.
     accel_max, base_speed_max : float
@@ -227,14 +253,18 @@ class MpcParams:
     rate: float = 12.5
     horizon: int = 16
     step: float = 0.18
+    step_growth: float = 1.1
+    reference_decay: float = 1.0
     w_force: float = 1.0
     w_accel: float = 0.005
-    w_tilt_rate: float = 0.05
+    w_tilt_rate: float = 0.3
+    w_tilt_rate_base: float = 1.0
     w_position: float = 0.004
     w_velocity: float = 0.02
     w_tilt: float = 0.002
     w_jerk: float = 0.002
-    tilt_accel_limit: float = 0.3
+    tilt_rate_limit: float = 0.099
+    tilt_accel_limit: float = 0.099
     accel_max: float = 6.0
     base_speed_max: float = 12.0
     hall: Hall | None = None
@@ -265,12 +295,16 @@ class MpcParams:
             raise ConfigError([f'workspace_polygon = {polygon}: the start (0, 0) must lie '
                                'inside the hall'])
         return cls(mca=mca, rate=checked['mpc_rate'], horizon=int(checked['mpc_horizon']),
-                   step=checked['mpc_step'], w_force=checked['mpc_weight_force'],
+                   step=checked['mpc_step'], step_growth=checked['mpc_step_growth'],
+                   reference_decay=checked['mpc_reference_decay'],
+                   w_force=checked['mpc_weight_force'],
                    w_accel=checked['mpc_weight_accel'],
                    w_tilt_rate=checked['mpc_weight_tilt_rate'],
+                   w_tilt_rate_base=checked['mpc_weight_tilt_rate_base'],
                    w_position=checked['mpc_weight_position'],
                    w_velocity=checked['mpc_weight_velocity'],
                    w_tilt=checked['mpc_weight_tilt'], w_jerk=checked['mpc_weight_jerk'],
+                   tilt_rate_limit=checked['mpc_tilt_rate_limit'],
                    tilt_accel_limit=checked['mpc_tilt_accel_limit'],
                    accel_max=checked['accel_max'], base_speed_max=checked['base_speed_max'],
                    hall=hall, hall_margin=checked['hall_margin'],
@@ -308,6 +342,13 @@ def solve_qp(H: FloatArray, f: FloatArray, A: FloatArray, upper: FloatArray,
     import daqp
     from ctypes import c_double, c_int
 
+    rows = n_bounds + A.shape[0]
+    if not (upper.shape == lower.shape == (rows,) and H.shape == (A.shape[1],) * 2
+            and f.shape == (A.shape[1],) and 0 <= n_bounds <= A.shape[1]):
+        # DAQP reads the arrays by these sizes: a mismatch would read out of bounds
+        raise ValueError(f'QP shapes: H {H.shape}, f {f.shape}, A {A.shape}, upper '
+                         f'{upper.shape}, lower {lower.shape}, n_bounds {n_bounds}: the bounds '
+                         'must have n_bounds + rows of A entries')
     sense = np.zeros(upper.shape[0], dtype=c_int)
     if warm is not None:
         value = np.concatenate((warm[:n_bounds], A @ warm))
@@ -379,10 +420,16 @@ class MpcMca:
         self.dt = params.mca.dt
         n = params.horizon
         h = np.full(n, params.step)
+        h[1:] *= params.step_growth ** np.arange(n - 1)
         h[0] = params.solve_every * self.dt
         t = np.concatenate(([0.0], np.cumsum(h)))
         self._h, self._t, self._n = h, t, n
         self._t_mid = t[:-1] + 0.5 * h
+        tau_r = params.reference_decay
+        # the reference's shape over the horizon: held (1) or decaying from the newest sample
+        # (the first step, the one played out, has the newest sample itself)
+        self._ref_shape = (np.ones(n) if tau_r <= 0.0
+                           else np.exp(-(self._t_mid - self._t_mid[0]) / tau_r))
         # double integrator with inputs held per step: x_k = x0 + x0' t_k + Pp u, x'_k = x0' + Pv u
         Pv = np.tril(np.ones((n, n))) * h[None, :]
         Pp = np.zeros((n, n))
@@ -428,9 +475,86 @@ class MpcMca:
         one = np.ones(n)
         self._ub = np.concatenate((amax * one, lmax * one, amax * one, lmax * one))
         self._lb = -self._ub
-        self._g_rate = g * p.mca.tilt_rate_limit
+        self._g_rate = g * min(p.tilt_rate_limit, p.mca.tilt_rate_limit)
         self._tilt_stop = self._g_rate / (2.0 * lmax)
+        self._build_constraints()
         self.reset()
+
+    def _build_constraints(self) -> None:
+        """The constraint matrix, once: only the hall rows' braking factor β changes per solve.
+
+        Rows (general constraints on z = (a_x, α_x, a_y, α_y) and the slacks σ_h, σ_v, σ_τ):
+        the friction octagon's diagonals (2N, hard), the tilt rate per axis (2N, hard),
+        the tilt and its stopping point τ + c τ' (8N, soft σ_τ), the speed octagon (8N, soft σ_v),
+        the hall's edges (E·N, soft σ_h).
+        """
+        p, n = self.params, self._n
+        Pp, Pv = self._Pp, self._Pv
+        Gp, Gv = self._Gp, self._Gv
+        il_x, il_y = self._il
+        m = 4 * n
+        blocks: list[FloatArray] = [self._accel_rows]
+        for il in (il_x, il_y):
+            block = np.zeros((n, m))
+            block[:, il] = Pv
+            blocks.append(block)
+        n_hard = 4 * n
+        slack: list[FloatArray] = []
+        cs = self._tilt_stop
+        for il in (il_x, il_y):
+            # |τ| <= tilt_max and |τ + c τ'| <= tilt_max: the tilt can stop before its limit
+            for gain in (0.0, cs):
+                for sgn in (1.0, -1.0):
+                    block = np.zeros((n, m))
+                    block[:, il] = sgn * (Pp + gain * Pv)
+                    blocks.append(block)
+                    slack.append(np.tile((0.0, 0.0, -1.0), (n, 1)))
+        r2 = math.sqrt(0.5)
+        self._speed_dirs = ((1.0, 0.0), (0.0, 1.0), (r2, r2), (r2, -r2))
+        for dx, dy in self._speed_dirs:
+            G = dx * Gv[:n] + dy * Gv[n:]
+            for sgn in (1.0, -1.0):
+                blocks.append(sgn * G)
+                slack.append(np.tile((0.0, -1.0, 0.0), (n, 1)))
+        self._hall_start = sum(b.shape[0] for b in blocks)
+        self._hall_p: list[FloatArray] = []
+        self._hall_v: list[FloatArray] = []
+        if p.hall is not None:
+            for nx, ny in p.hall.normals:
+                # n·p_k + β_k n·v_k - σ_h <= b: the β part is filled in per solve
+                self._hall_p.append(nx * Gp[:n] + ny * Gp[n:])
+                self._hall_v.append(nx * Gv[:n] + ny * Gv[n:])
+                blocks.append(self._hall_p[-1].copy())
+                slack.append(np.tile((-1.0, 0.0, 0.0), (n, 1)))
+        A = np.vstack(blocks)
+        S = np.vstack([np.zeros((n_hard, 3))] + slack)
+        self._A = np.ascontiguousarray(np.hstack((A, S)))
+        Hs = np.zeros((m + 3, m + 3))
+        Hs[:m, :m] = self._H
+        Hs[m:, m:] = 2.0 * SLACK_QUADRATIC * np.eye(3)
+        self._Hs = np.ascontiguousarray(Hs)
+        self._bound_ub = np.concatenate((self._ub, np.full(3, 1e6)))
+        self._bound_lb = np.concatenate((self._lb, np.zeros(3)))
+        c8 = math.cos(math.pi / 8.0) * p.accel_max
+        self._accel_diag = np.full(2 * n, c8)
+        n_soft = self._A.shape[0] - n_hard
+        self._lower = np.concatenate((self._bound_lb, -self._accel_diag, np.zeros(2 * n),
+                                      np.full(n_soft, -1e20)))
+        self._room = (p.hall.offsets - p.hall_margin - p.geofence_margin
+                      if p.hall is not None else np.zeros(0))
+        # the tilt rate seen from the base, d = τ' - ψ̇ J τ (E components), J τ = (-τ_y, τ_x):
+        # d = D0 α + ψ̇ D1 α + e; its cost w Σ h |d|² adds H0 + ψ̇ H1 + ψ̇² H2 to the Hessian
+        il_x, il_y = self._il
+        W = np.diag(self._h)
+        D0 = np.zeros((2 * n, m + 3))
+        D1 = np.zeros((2 * n, m + 3))
+        D0[:n, il_x], D0[n:, il_y] = Pv, Pv
+        D1[:n, il_y], D1[n:, il_x] = Pp, -Pp
+        W2 = np.kron(np.eye(2), W)
+        wb = 2.0 * p.w_tilt_rate_base
+        self._base_rate = (D0, D1, W2)
+        self._Hb = (wb * D0.T @ W2 @ D0, wb * (D0.T @ W2 @ D1 + D1.T @ W2 @ D0),
+                    wb * D1.T @ W2 @ D1)
 
     def reset(self) -> None:
         """Back to rest at the origin: tilt level, no plan, counters zeroed."""
@@ -467,13 +591,13 @@ class MpcMca:
         # the held vehicle acceleration (DS) seen in E at the yaw predicted for each step
         psi = yaw + yaw_rate * self._t_mid
         c, s = np.cos(psi), np.sin(psi)
-        ref_e = (c * ref[0] - s * ref[1], s * ref[0] + c * ref[1])
+        shape = self._ref_shape
+        ref_e = (shape * (c * ref[0] - s * ref[1]), shape * (s * ref[0] + c * ref[1]))
         Gp, Gv = self._Gp, self._Gv        # p_x(k), p_y(k) / v from the accelerations
         centre = p.hall.centre if p.hall is not None else np.zeros(2)
         p_off = np.concatenate((pos[0] - centre[0] + vel[0] * t[1:],
                                 pos[1] - centre[1] + vel[1] * t[1:]))
         v_off = np.concatenate((np.full(n, vel[0]), np.full(n, vel[1])))
-        H = self._H
         f = 2.0 * (p.w_position * self._GpW @ p_off + p.w_velocity * self._GvW @ v_off)
         for axis, (ia, il) in enumerate(((ia_x, il_x), (ia_y, il_y))):
             tau0, rate0 = self._tilt[axis], self._rate[axis]
@@ -483,78 +607,56 @@ class MpcMca:
             f[ia][0] -= 2.0 * p.w_jerk * self._plan_a[axis] / h[0]
             f[il] += 2.0 * (p.w_force * Pm.T @ (W * e0) + p.w_tilt_rate * Pv.T @ (W * rate0)
                             + p.w_tilt * Pp.T @ (W * tau_off))
-        rows: list[FloatArray] = []
-        upper: list[FloatArray] = []
-        lower: list[FloatArray] = []
-        # friction-limited |a| (the octagon's diagonals; the axes are the bounds)
-        rows.append(self._accel_rows)
-        c8 = math.cos(math.pi / 8.0) * p.accel_max
-        upper.append(np.full(2 * n, c8))
-        lower.append(np.full(2 * n, -c8))
-        # hard: the tilt rate |τ'_k| <= g · rate limit per axis (linear within a step)
-        tmax, gr = p.mca.tilt_max_accel, self._g_rate
-        for axis, il in enumerate((il_x, il_y)):
-            block = np.zeros((n, 4 * n))
-            block[:, il] = Pv
-            rows.append(block)
+        # the bounds of the constraint rows built once (_build_constraints), from the state
+        tmax, gr, cs = p.mca.tilt_max_accel, self._g_rate, self._tilt_stop
+        upper: list[FloatArray] = [self._bound_ub, self._accel_diag]
+        lower = self._lower
+        n_bounds = self._bound_ub.shape[0]
+        for axis in (0, 1):
+            # hard: the tilt rate |τ'_k| <= g · rate limit per axis (linear within a step)
             upper.append(np.full(n, gr - self._rate[axis]))
-            lower.append(np.full(n, -gr - self._rate[axis]))
+            lower[n_bounds + (2 + axis) * n:n_bounds + (3 + axis) * n] = -gr - self._rate[axis]
         # soft, with slacks σ_h [m], σ_v [m/s], σ_τ [m/s²] >= 0 at an exact penalty: the
         # hall, the base speed and the tilt. A measured state the plan did not foresee
         # (the base's tracking lag; the grid shifted by a solve period past a tilt
         # that peaks between two sample points) must not make the QP infeasible; when
         # the hard problem is feasible the slacks are zero. The played-out tilt is
         # clipped to ±tilt_max whatever (step).
-        hard = len(rows)
-        slack_cols: list[FloatArray] = []
-        cs = self._tilt_stop
-        for axis, il in enumerate((il_x, il_y)):
+        for axis in (0, 1):
             tau0, rate0 = self._tilt[axis], self._rate[axis]
             off = tau0 + rate0 * t[1:]
-            # |τ_k| <= tilt_max, and τ ± c τ' within ±tilt_max, c = g·rate/(2 α_max): the
-            # rate can be braked at α_max before the limit
+            # |τ_k| <= tilt_max, and the stopping point |τ_k + c τ'_k| <= tilt_max,
+            # c = g·rate/(2 α_max) >= |τ'|/(2 α_max): the rate can be braked at α_max before
+            # the limit
             for gain in (0.0, cs):
                 for sgn in (1.0, -1.0):
-                    block = np.zeros((n, 4 * n))
-                    block[:, il] = sgn * (Pp + sgn * gain * Pv)
-                    rows.append(block)
-                    upper.append(tmax - sgn * (off + sgn * gain * rate0))
-                    lower.append(np.full(n, -1e20))
-                    slack_cols.append(np.tile((0.0, 0.0, -1.0), (n, 1)))
+                    upper.append(tmax - sgn * (off + gain * rate0))
         # base speed (octagon inscribed in the circle of base_speed_max)
         vlim = p.base_speed_max * math.cos(math.pi / 8.0)
-        r2 = math.sqrt(0.5)
-        for dx, dy in ((1.0, 0.0), (0.0, 1.0), (r2, r2), (r2, -r2)):
-            G = dx * Gv[:n] + dy * Gv[n:]
+        for dx, dy in self._speed_dirs:
             v0 = dx * vel[0] + dy * vel[1]
-            for sgn in (1.0, -1.0):
-                rows.append(sgn * G)
-                upper.append(np.full(n, vlim - sgn * v0))
-                lower.append(np.full(n, -1e20))
-                slack_cols.append(np.tile((0.0, -1.0, 0.0), (n, 1)))
+            upper.append(np.full(n, vlim - v0))
+            upper.append(np.full(n, vlim + v0))
+        A = self._A
         if p.hall is not None:
             beta = p.detection_latency + self._speed_hat / (2.0 * p.stop_deceleration)
-            room = p.hall.offsets - p.hall_margin - p.geofence_margin
-            for (nx, ny), b in zip(p.hall.normals, room, strict=True):
-                # n·p_k + β_k n·v_k - σ_h <= b
-                rows.append(nx * Gp[:n] + ny * Gp[n:] + beta[:, None] * (nx * Gv[:n]
-                                                                         + ny * Gv[n:]))
+            row = self._hall_start
+            for (nx, ny), b, Ap, Av in zip(p.hall.normals, self._room, self._hall_p,
+                                           self._hall_v, strict=True):
+                A[row:row + n, :4 * n] = Ap + beta[:, None] * Av
+                row += n
                 n_p0 = nx * pos[0] + ny * pos[1]
                 n_v0 = nx * vel[0] + ny * vel[1]
                 upper.append(b - n_p0 - n_v0 * (t[1:] + beta))
-                lower.append(np.full(n, -1e20))
-                slack_cols.append(np.tile((-1.0, 0.0, 0.0), (n, 1)))
-        A = np.vstack(rows)
-        n_hard = sum(r.shape[0] for r in rows[:hard])
-        S = np.vstack([np.zeros((n_hard, 3))] + slack_cols)
-        A = np.hstack((A, S))
         m = 4 * n
-        Hs = np.zeros((m + 3, m + 3))
-        Hs[:m, :m] = H
-        Hs[m:, m:] = 2.0 * SLACK_QUADRATIC * np.eye(3)
+        Hs = self._Hs
         fs = np.concatenate((f, np.full(3, SLACK_LINEAR)))
-        ub = np.concatenate([self._ub, np.full(3, 1e6), *upper])
-        lb = np.concatenate([self._lb, np.zeros(3), *lower])
+        if p.w_tilt_rate_base > 0.0:
+            dH, df = self._base_rate_cost(yaw_rate)
+            Hs = Hs + dH
+            fs += df
+        ub = np.concatenate(upper)
+        lb = lower
         result = solve_qp(Hs, fs, A, ub, lb, m + 3, self._warm)
         self.iterations = result.iterations
         self.solves += 1
@@ -580,6 +682,23 @@ class MpcMca:
         self._plan_a = (float(a_e[0, 0]), float(a_e[0, 1]))
         self._plan_l = (float(lam[0, 0]), float(lam[0, 1]))
         return True
+
+    def _base_rate_cost(self, yaw_rate: float) -> tuple[FloatArray, FloatArray]:
+        """Hessian and gradient of w_ωb Σ_k h_k |τ'_k - ψ̇ J τ_k|² over (z, slacks).
+
+        τ, τ' are the `E` tilt and its rate at the grid points k = 1..N, ψ̇ the yaw rate
+        held over the horizon, J τ = (-τ_y, τ_x): the tilt rate seen from the base
+        (the `DS` components' rate of an `E`-fixed tilt, rotated back into `E`). The
+        cost is ½ zᵀ H z + fᵀ z + const.
+        """
+        t = self._t
+        H0, H1, H2 = self._Hb
+        D0, D1, W2 = self._base_rate
+        tx = self._tilt[0] + self._rate[0] * t[1:]
+        ty = self._tilt[1] + self._rate[1] * t[1:]
+        e = np.concatenate((self._rate[0] + yaw_rate * ty, self._rate[1] - yaw_rate * tx))
+        df = 2.0 * self.params.w_tilt_rate_base * ((D0 + yaw_rate * D1).T @ (W2 @ e))
+        return H0 + yaw_rate * H1 + yaw_rate * yaw_rate * H2, df
 
     def _fallback(self, vel: FloatArray) -> None:
         """Brake the base at accel_max towards rest; bring the tilt rate to zero."""

@@ -172,8 +172,20 @@ plant:
     steer_mode: position          # steer drives: 0x6E with their own position loop
     steer_bandwidth: 120.0        # position loop gain = small-signal bandwidth [1/s]
     steer_speed_gain: 400.0       # speed loop gain [1/s]
-    release_delay: 0.02           # relay open -> pads carry the base [s]
+    release_delay: 0.02           # relay open -> clamps let go: the magnets' decay, assumption [s]
     pad_friction: 0.7             # μ_pad (method.md §6: 0.7-1.0) [-]
+    # the drop of the pads (src/wmds_sim/README.md, 'The drop of the pads')
+    pad_units: 6                  # lifting units, two per edge (method.md §6) [-]
+    pad_stroke: 0.039             # pad stroke 39 mm (method.md §6) [m]
+    pad_clearance: 0.01           # ground clearance in operation 10 mm (method.md §6) [m]
+    pad_load_max: 8688.0          # maximum pad load (method.md §6) [N]
+    lever_force_start: 4000.0     # knee-lever force at the pad, stroke start: assumption [N]
+    lever_force_end: 2500.0       # ... at the stroke end, where it locks: assumption [N]
+    pad_mass: 1.5                 # moving mass of one pad unit: assumption [kg]
+    pad_stiffness: 1000000.0      # pad-ground contact stiffness: assumption [N/m]
+    pad_damping: 3000.0           # pad-ground contact damping: assumption [N s/m]
+    wheel_stiffness: 1036000.0    # band tyre vertical stiffness 1036 N/mm (method.md §5) [N/m]
+    wheel_damping: 2000.0         # band tyre vertical damping: assumption [N s/m]
     start_on_pads: true           # power-up with the relay open: the base sits on its pads
     bus_voltage: 532.8            # DC bus, 144 Li-Po cells nominal [V]
     boot_can_timeout_ms: 65535    # 0xD0 before the bridge writes it: off

@@ -3,10 +3,22 @@
 Arming, enabling, the bridge's cyclic feedback requests, 200 Hz torque and
 position setpoints that vary, a CAN time-out and finally the relay dropping onto
 the pads. :func:`reference_run` returns what the run produced: every frame sent
-(as a digest and a count) and the true state every 100 ms. ``reference_golden.json``
-holds this from the plant's code before its steps were made cheaper (commit
-78caee2; ``python sim_reference.py`` writes it again, run with that code first on
-``PYTHONPATH``: written from the code under test it would check nothing).
+(as a digest and a count, also up to the step in which the relay opened) and the
+true state every 100 ms.
+
+``reference_golden.json``, per profile, in two parts:
+
+- until the relay opens (``states`` before ``opened_step``, ``frames_until_open``,
+  ``frames_sha256_until_open``): the plant's code before its steps were made cheaper
+  (commit 78caee2; the digest up to the opening from 7691b04, whose whole run gave
+  78caee2's frames byte for byte). Nothing of the drop model acts before the relay
+  opens, so this part stays as it was: a session that never opens the relay is
+  unchanged. Written again only with that code first on ``PYTHONPATH`` (from the code
+  under test it would check nothing).
+- from the opening on (the later ``states``, ``frames``, ``frames_sha256``): the drop
+  of the pads (issue 15 item 5), from the code that introduced it (branch issue15c),
+  so that a later rewrite of the plant's steps keeps its numbers too.
+  ``python sim_reference.py --after-open`` writes this part again, keeping the first.
 """
 
 from __future__ import annotations
@@ -43,12 +55,18 @@ def _state(sim: Simulation) -> list[float]:
 
 
 def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any]:
-    """Run the scenario; return the frames' digest and count and the sampled states."""
+    """Run the scenario; return the frames' digest and count and the sampled states.
+
+    Also the step in which the relay opened (``opened_step``) and the frames' digest
+    and count up to and including it.
+    """
     sim = Simulation(profile_config(profile, **overrides))
     digest = hashlib.sha256()
     count = 0
     states = []
     counter = 0
+    was_closed = False
+    until_open: dict[str, Any] = {}
     for k in range(STEPS):
         frames: list[CanFrame] = []
         if k % 20 == 0 and k < 3500:  # keep-alives stop at 3.5 s: the relay drops
@@ -73,12 +91,33 @@ def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any
         for f in sim.step(frames):
             digest.update(f.arbitration_id.to_bytes(2, 'little') + bytes([len(f.data)]) + f.data)
             count += 1
+        if sim.relay.closed:
+            was_closed = True
+        elif was_closed and not until_open:
+            until_open = {'opened_step': k, 'frames_until_open': count,
+                          'frames_sha256_until_open': digest.hexdigest()}
         if sim.steps % 100 == 0:
             states.append(_state(sim))
-    return {'frames_sha256': digest.hexdigest(), 'frames': count, 'states': states}
+    return {'frames_sha256': digest.hexdigest(), 'frames': count, 'states': states,
+            **until_open}
+
+
+def states_before_open(run: dict[str, Any]) -> int:
+    """How many of the sampled states (every 100 steps) come before the relay opened."""
+    return (run['opened_step'] + 1) // 100
 
 
 if __name__ == '__main__':
-    GOLDEN.write_text(json.dumps({'prototype': reference_run('prototype'),
-                                  'mbs_study': reference_run('mbs_study')}) + '\n')
+    import sys
+    golden = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {}
+    for name in ('prototype', 'mbs_study'):
+        run = reference_run(name)
+        if '--after-open' in sys.argv[1:]:  # keep the part until the relay opens
+            n = states_before_open(run)
+            kept = golden[name]
+            run['states'] = kept['states'][:n] + run['states'][n:]
+            for key in ('opened_step', 'frames_until_open', 'frames_sha256_until_open'):
+                run[key] = kept[key]
+        golden[name] = run
+    GOLDEN.write_text(json.dumps(golden) + '\n')
     print(f'wrote {GOLDEN}')

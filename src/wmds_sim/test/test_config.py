@@ -44,6 +44,13 @@ def test_runtime_hooks_are_the_only_writable_parameters() -> None:
     ({'pad_friction': -1.0}, 'pad_friction = -1.0, must be >= 0.05'),
     ({'tire_set': 'slick'}, 'tire_set'),
     ({'mass': None}, 'mass is not set'),
+    # the drop of the pads: required, each in range, the stroke rules
+    ({'pad_stroke': None}, 'pad_stroke is not set: give it in the profile'),
+    ({'lever_force_end': None}, 'lever_force_end is not set'),
+    ({'pad_damping': -5.0}, 'pad_damping = -5.0'),
+    ({'pad_units': 4}, 'pad_units = 4, must be a multiple of 3'),
+    ({'pad_clearance': 0.05}, 'pad_clearance = 0.05 m, must be below pad_stroke = 0.039 m'),
+    ({'pad_mass': 300.0}, 'pad_units × pad_mass = 1800 kg must be below the mass 1302 kg'),
 ])
 def test_bad_configurations_are_refused_naming_the_parameter(override: dict, words: str
                                                              ) -> None:
@@ -56,3 +63,13 @@ def test_bad_configurations_are_refused_naming_the_parameter(override: dict, wor
     with pytest.raises(ConfigError) as info:
         SimConfig.from_params(values)
     assert any(words in p for p in info.value.problems), info.value.problems
+
+
+def test_the_drop_parameters_come_from_the_profile() -> None:
+    cfg = profile_config('prototype', lever_force_start=4100.0, pad_units=3)
+    drop = cfg.pad_drop
+    assert drop is not None and drop.mass == 1302.0 and drop.lever_force_start == 4100.0
+    assert drop.pad_units == 3 and len(cfg.plant.pad_positions) == 3   # one per edge
+    assert drop.wheel_stiffness == 1036000.0                            # method.md §5
+    assert profile_config('mbs_study').pad_drop.wheel_stiffness == 200000.0  # the study's tyre
+    assert len(profile_config('prototype').plant.pad_positions) == 6

@@ -82,9 +82,11 @@ def test_estop_input_opens_the_relay_and_drops_the_pads() -> None:
     sim, _ = _armed_sim()
     sim.press_estop(True)
     out = sim.run(0.05)
-    assert not sim.relay.closed and sim.brake.state.on_pads
+    assert not sim.relay.closed and sim.brake.state is BrakeState.DROPPING
     status = [f.data for f in out if f.arbitration_id == 0x0F1]
     assert status[-1] == b'\x00\x01'
+    sim.run(1.5)                         # the drop has settled: the pads carry
+    assert sim.brake.state.on_pads
 
 
 def test_hooks_fault_silence_and_run_input() -> None:

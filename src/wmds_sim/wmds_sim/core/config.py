@@ -18,6 +18,7 @@ from wmds_common.core.vehicle import VehicleParams
 from wmds_drive_can.core.inverter_config import INVERTER_ROLES, InverterConfig
 from wmds_safety.core.relay_config import RELAY_SPECS
 
+from .brake import PadDropParams
 from .dynamics import default_pad_positions, PlantParams
 from .inverter import AxisMode, InverterDeviceConfig
 from .sensors import SensorParams
@@ -71,13 +72,45 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
               default=0.01, lower=1e-5, upper=1.0, unit='rad', read_only=True),
     # --- lifting brake
     ParamSpec('release_delay', 'float',
-              'relay open → pads carry the base (clamp release and pad stroke) [s]',
+              "relay open → the clamps let go of the springs (the magnets' decay; "
+              'then the drop dynamics) [s]',
               default=0.02, lower=0.0, upper=1.0, unit='s', read_only=True),
     ParamSpec('pad_friction', 'float', 'sliding friction coefficient μ_pad of the pads [-]',
               default=0.7, lower=0.05, upper=2.0, read_only=True),
     ParamSpec('pad_edge_fraction', 'float',
               'lifting units sit at this fraction and 1 − it along each triangle edge [-]',
               default=0.25, lower=0.01, upper=0.49, read_only=True),
+    # --- the drop of the pads (core/brake.py PadDropParams; required: the profile gives
+    # each with its source or as an assumption)
+    ParamSpec('pad_units', 'int',
+              'lifting units (pads), a multiple of 3: as many on each triangle edge [-]',
+              lower=3, upper=12, read_only=True),
+    ParamSpec('pad_stroke', 'float', 'stroke of a pad from its rest position [m]',
+              lower=0.001, upper=0.5, unit='m', read_only=True),
+    ParamSpec('pad_clearance', 'float',
+              'ground clearance of the pads in operation, below pad_stroke [m]',
+              lower=0.0001, upper=0.5, unit='m', read_only=True),
+    ParamSpec('lever_force_start', 'float',
+              "one unit's knee-lever force at the pad at the start of the stroke [N]",
+              lower=1.0, upper=1e6, unit='N', read_only=True),
+    ParamSpec('lever_force_end', 'float',
+              "one unit's knee-lever force at the pad at the end of the stroke (linear "
+              'between; there the lever locks) [N]',
+              lower=1.0, upper=1e6, unit='N', read_only=True),
+    ParamSpec('pad_mass', 'float', 'moving mass of one pad unit, part of mass [kg]',
+              lower=0.01, upper=1000.0, unit='kg', read_only=True),
+    ParamSpec('pad_stiffness', 'float', 'ground contact stiffness of one pad [N/m]',
+              lower=1e3, upper=1e9, unit='N/m', read_only=True),
+    ParamSpec('pad_damping', 'float', 'ground contact damping of one pad [N s/m]',
+              lower=0.0, upper=1e7, unit='N s/m', read_only=True),
+    ParamSpec('wheel_stiffness', 'float', 'vertical stiffness of one wheel (tyre) [N/m]',
+              lower=1e3, upper=1e9, unit='N/m', read_only=True),
+    ParamSpec('wheel_damping', 'float', 'vertical damping of one wheel (tyre) [N s/m]',
+              lower=0.0, upper=1e7, unit='N s/m', read_only=True),
+    ParamSpec('pad_load_max', 'float',
+              'rated load of one pad; a larger dynamic load is reported (WARN pad_overload), '
+              'not limited [N]',
+              lower=1.0, upper=1e7, unit='N', read_only=True),
     ParamSpec('brake_reset_delay', 'float',
               'relay closed at rest → wheels carry again (clamps re-cocked) [s]',
               default=0.5, lower=0.0, upper=60.0, unit='s', read_only=True),
@@ -167,6 +200,9 @@ class SimConfig:
         [s].
     release_delay, brake_reset_delay : float
         [s].
+    pad_drop : PadDropParams or None
+        The lifting units and the vertical contacts (the drop of the pads); None only
+        where a configuration is built by hand (the brake is then the sequence alone).
     start_on_pads : bool
         Initial brake state.
     sensor : SensorParams
@@ -185,6 +221,7 @@ class SimConfig:
     release_delay: float = 0.02
     brake_reset_delay: float = 0.5
     start_on_pads: bool = True
+    pad_drop: PadDropParams | None = None
     sensor: SensorParams = SensorParams()
     sensor_period_steps: int = 5
 
@@ -221,12 +258,17 @@ class SimConfig:
             plant, relay, [i for inv in inverters.inverters for i in (inv.rx_id, inv.tx_id)])
         if problems:
             raise ConfigError(problems)
+        try:
+            pad_drop = PadDropParams.from_params({**plant, 'mass': vehicle.mass})
+        except ValueError as exc:
+            raise ConfigError([str(exc)]) from exc
         tire = tire_set(plant['tire_set'], plant['tire_friction_scale'])
         params = PlantParams(
             vehicle=vehicle, tire=tire, wheel_inertia=plant['wheel_inertia'],
             torque_time_constant=plant['torque_time_constant'],
             steer_damping=plant['steer_damping'], pad_friction=plant['pad_friction'],
-            pad_positions=default_pad_positions(vehicle, plant['pad_edge_fraction']),
+            pad_positions=default_pad_positions(vehicle, plant['pad_edge_fraction'],
+                                                plant['pad_units'] // 3),
             dt=DT, drive_efficiency=plant['drive_efficiency'],
             recuperation_limit=plant['recuperation_limit'])
         servo = SteerServoParams(
@@ -274,7 +316,7 @@ class SimConfig:
             relay_status_period=plant['relay_status_period_ms'] * 1e-3,
             release_delay=plant['release_delay'],
             brake_reset_delay=plant['brake_reset_delay'],
-            start_on_pads=plant['start_on_pads'], sensor=sensor,
+            start_on_pads=plant['start_on_pads'], pad_drop=pad_drop, sensor=sensor,
             sensor_period_steps=int(round(1.0 / (plant['sensor_rate'] * DT))))
 
 
@@ -285,7 +327,8 @@ def consistency_problems(plant: Mapping[str, Any], relay: Mapping[str, Any],
     Examples
     --------
     >>> consistency_problems({'sensor_rate': 300.0, 'inject_error_bits': [0] * 6,
-    ...                       'silent_inverters': [False] * 6},
+    ...                       'silent_inverters': [False] * 6, 'pad_units': 6,
+    ...                       'pad_stroke': 0.039, 'pad_clearance': 0.01},
     ...                      {'relay_keepalive_id': 240, 'relay_status_id': 241}, [513])
     ['sensor_rate = 300 Hz, must divide the plant rate 1000 Hz (a whole number of 1 ms steps)']
     """
@@ -304,6 +347,13 @@ def consistency_problems(plant: Mapping[str, Any], relay: Mapping[str, Any],
     for name, can_id in (('relay_keepalive_id', ka), ('relay_status_id', st)):
         if can_id in inverter_ids:
             problems.append(f'{name} = 0x{can_id:03X} is also an inverter id, must differ')
+    if plant['pad_units'] % 3:
+        problems.append(f'pad_units = {plant["pad_units"]}, must be a multiple of 3 (as many '
+                        f'lifting units on each triangle edge)')
+    if not plant['pad_clearance'] < plant['pad_stroke']:
+        problems.append(f'pad_clearance = {plant["pad_clearance"]:g} m, must be below '
+                        f'pad_stroke = {plant["pad_stroke"]:g} m (the pads must reach the '
+                        f'ground)')
     if not math.isfinite(plant['sensor_rate']):
         problems.append('sensor_rate must be finite')
     return problems

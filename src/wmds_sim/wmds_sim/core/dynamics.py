@@ -30,6 +30,13 @@ Model
   sliding velocity (translation and yaw are braked together). When a step would
   reverse the pads' motion the base is set at rest and stays there: no creep,
   no sign chatter.
+- **The drop** (``contact=(W, N)``, while the pads drop: the brake's vertical
+  model, :class:`wmds_sim.core.brake.PadDrop`, gives the mean wheel load W and pad
+  load N over the step): each tire carries W / 3 (no quasi-static load transfer:
+  the pads and the wheels share the pitch moment of the braking, which the
+  vertical model leaves out), no wheel contact at W = 0; each pad carries
+  N / n_pads and slides as above, so nothing brakes while the base is airborne
+  (W = N = 0).
 
 Integrator
 ----------
@@ -62,9 +69,9 @@ __all__ = ['PlantParams', 'EnergyLedger', 'BaseState', 'BaseDynamics', 'default_
            'kinetic_energy']
 
 
-def default_pad_positions(vehicle: VehicleParams, edge_fraction: float = 0.25
-                          ) -> tuple[tuple[float, float], ...]:
-    """Six lifting units, two per triangle edge, in `DS` [m].
+def default_pad_positions(vehicle: VehicleParams, edge_fraction: float = 0.25,
+                          per_edge: int = 2) -> tuple[tuple[float, float], ...]:
+    """The lifting units, ``per_edge`` on each triangle edge (default six), in `DS` [m].
 
     Parameters
     ----------
@@ -72,7 +79,10 @@ def default_pad_positions(vehicle: VehicleParams, edge_fraction: float = 0.25
         Geometry of the triangle.
     edge_fraction : float within (0, 0.5)
         Position of the first pad along each edge from its start corner; the
-        second sits at ``1 − edge_fraction`` [-].
+        last sits at ``1 − edge_fraction``, any others evenly between; a single
+        one at the middle [-].
+    per_edge : int >= 1
+        Units on each edge [-].
 
     Returns
     -------
@@ -88,11 +98,20 @@ def default_pad_positions(vehicle: VehicleParams, edge_fraction: float = 0.25
     """
     if not 0.0 < edge_fraction < 0.5:
         raise ValueError(f'pad_edge_fraction = {edge_fraction}, must be within (0, 0.5)')
+    if per_edge < 1:
+        raise ValueError(f'per_edge = {per_edge}, must be >= 1')
+    if per_edge == 1:
+        fractions: tuple[float, ...] = (0.5,)
+    elif per_edge == 2:
+        fractions = (edge_fraction, 1.0 - edge_fraction)
+    else:
+        span = 1.0 - 2.0 * edge_fraction
+        fractions = tuple(edge_fraction + span * j / (per_edge - 1) for j in range(per_edge))
     corners = [tuple(float(c) for c in row) for row in vehicle.wheel_positions]
     pads = []
     for k in range(3):
         (ax, ay), (bx, by) = corners[k], corners[(k + 1) % 3]
-        for f in (edge_fraction, 1.0 - edge_fraction):
+        for f in fractions:
             pads.append((ax + f * (bx - ax), ay + f * (by - ay)))
     return tuple(pads)
 
@@ -357,7 +376,7 @@ class BaseDynamics:
 
     # ------------------------------------------------------------------ step
     def step(self, drive_cmd: Sequence[float], steer_cmd: Sequence[float],
-             on_pads: bool = False) -> None:
+             on_pads: bool = False, contact: tuple[float, float] | None = None) -> None:
         """Advance one step.
 
         Per wheel: the traction torque (lag, limit), the tire (:meth:`_tire`:
@@ -373,6 +392,11 @@ class BaseDynamics:
             Steer torque commands at the steer axes [N m] (limited to steer_torque_max).
         on_pads : bool
             The lifting brake carries the base: wheels without contact, pads sliding.
+        contact : (float, float) or None
+            The wheel and pad loads over the step [N, N] from the brake's vertical
+            model (the means while the pads drop, the static loads once they are
+            down); given, it rules and ``on_pads`` is not used. None: ``on_pads``
+            decides (the wheels, or the pads, carry m g).
         """
         p = self.params
         veh = p.vehicle
@@ -393,12 +417,19 @@ class BaseDynamics:
         fbx = fby = mz = 0.0
         wheel_work = 0.0
         p_mech = 0.0
+        fz_drop = -1.0
+        no_wheel_contact = on_pads
+        pad_load = 0.0
+        if contact is not None:
+            fz_drop = contact[0] / 3.0
+            pad_load = contact[1]
+            no_wheel_contact = fz_drop <= 0.0
         for i in range(3):
             cmd = max(-tmax, min(tmax, float(drive_cmd[i])))
             torque = drive_torque[i] + lag * (cmd - drive_torque[i])
             drive_torque[i] = torque
             w0 = omega[i]
-            if on_pads:
+            if no_wheel_contact:
                 self.fz[i] = self.fx[i] = self.fy[i] = 0.0
                 self.xi_x[i] = self.xi_y[i] = 0.0
                 self.kappa[i] = self.alpha[i] = 0.0
@@ -406,7 +437,7 @@ class BaseDynamics:
                 m_rr = 0.0
                 tire_fx = 0.0
             else:
-                tire_fx, m_rr, fxb, fyb = self._tire(i, w0, u, v, r)
+                tire_fx, m_rr, fxb, fyb = self._tire(i, w0, u, v, r, fz_drop)
                 w1 = w0 + dt * (torque - tire_fx * rw - m_rr) / J
                 px, py = pos[i]
                 fbx += fxb
@@ -421,15 +452,19 @@ class BaseDynamics:
             p_mech += torque * w_mid
             p_mech += self._steer_axis(i, steer_cmd[i])
 
-        self._base_step(fbx, fby, mz, c, s, on_pads, wheel_work)
+        if contact is None:
+            self._base_step(fbx, fby, mz, c, s, on_pads, wheel_work)
+        else:
+            self._drop_step(fbx, fby, mz, c, s, wheel_work, pad_load)
         self._battery(p_mech)
 
-    def _tire(self, i: int, w0: float, u: float, v: float, r: float
+    def _tire(self, i: int, w0: float, u: float, v: float, r: float, fz_drop: float = -1.0
               ) -> tuple[float, float, float, float]:
         """Load, relaxed slips and forces of wheel ``i`` in contact (state updated).
 
         ``w0`` is the wheel spin [rad/s], (u, v, r) the base's velocity in `DS`
-        and yaw rate at the start of the step. Returns the longitudinal tire force
+        and yaw rate at the start of the step; ``fz_drop`` >= 0 the wheel's load
+        during a drop [N] (< 0: the quasi-static load). Returns the longitudinal tire force
         [N], the rolling-resistance moment [N m] and the tire force in `DS` [N, N].
         """
         p = self.params
@@ -439,10 +474,13 @@ class BaseDynamics:
         sigma_x, sigma_y = tire.sigma_x, tire.sigma_y
         tau_x, tau_y = tire.tau_x, tire.tau_y
         px, py = self._pos[i]
-        fz = self._mg3 - self._transfer * (self.ax * px + self.ay * py)
-        if fz < 0.0:
-            fz = 0.0
-            self.wheel_lift_steps += 1
+        if fz_drop < 0.0:
+            fz = self._mg3 - self._transfer * (self.ax * px + self.ay * py)
+            if fz < 0.0:
+                fz = 0.0
+                self.wheel_lift_steps += 1
+        else:
+            fz = fz_drop
         self.fz[i] = fz
         d = self.steer[i]
         cd, sd = math.cos(d), math.sin(d)
@@ -531,6 +569,49 @@ class BaseDynamics:
         self.psi += dt * r1
         self.t += dt
 
+    def _drop_step(self, fbx: float, fby: float, mz: float, c: float, s: float,
+                   wheel_work: float, pad_load: float) -> None:
+        """The base while the pads drop: the tire forces, then the pads' friction.
+
+        As :meth:`_base_step` (same arguments), the pads carrying ``pad_load`` [N]
+        in all: first the tire forces, then :meth:`_pad_step` on the velocities they
+        give; nothing of the pads' while ``pad_load`` is 0 (the base airborne, or
+        still on its wheels). A base at rest on its pads stays at rest while they carry.
+        """
+        p = self.params
+        veh = p.vehicle
+        dt = p.dt
+        m = veh.mass
+        en = self.energy
+        vx0, vy0, r0 = self.vx, self.vy, self.r
+        if self.resting and pad_load > 0.0:
+            vx1 = vy1 = r1 = 0.0
+            en.tire_loss -= wheel_work
+        else:
+            self.resting = False
+            fX = c * fbx - s * fby
+            fY = s * fbx + c * fby
+            vx1 = vx0 + dt * fX / m
+            vy1 = vy0 + dt * fY / m
+            r1 = r0 + dt * mz / veh.yaw_inertia
+            body_work = (fX * 0.5 * (vx0 + vx1) + fY * 0.5 * (vy0 + vy1)
+                         + mz * 0.5 * (r0 + r1)) * dt
+            en.tire_loss -= body_work + wheel_work
+            if pad_load > 0.0:
+                ke0 = 0.5 * m * (vx1 * vx1 + vy1 * vy1) + 0.5 * veh.yaw_inertia * r1 * r1
+                vx1, vy1, r1 = self._pad_step(vx1, vy1, r1, c, s, pad_load)
+                ke1 = 0.5 * m * (vx1 * vx1 + vy1 * vy1) + 0.5 * veh.yaw_inertia * r1 * r1
+                en.pad_loss += ke0 - ke1
+        self.on_pads = pad_load > 0.0
+        dvx, dvy = (vx1 - vx0) / dt, (vy1 - vy0) / dt
+        self.ax = c * dvx + s * dvy
+        self.ay = -s * dvx + c * dvy
+        self.vx, self.vy, self.r = vx1, vy1, r1
+        self.x += dt * vx1
+        self.y += dt * vy1
+        self.psi += dt * r1
+        self.t += dt
+
     def _battery(self, p_mech: float) -> None:
         """The battery side (method.md §4): electrical energy of ``p_mech`` [W] over the step."""
         p = self.params
@@ -542,15 +623,21 @@ class BaseDynamics:
             p_in = p.recuperation_limit
         self.energy.electrical += p_in * p.dt
 
-    def _pad_step(self, vx: float, vy: float, r: float, c: float, s: float
-                  ) -> tuple[float, float, float]:
-        """One step of pad friction on the base; returns the new (vx, vy, r) in `E`."""
+    def _pad_step(self, vx: float, vy: float, r: float, c: float, s: float,
+                  load: float | None = None) -> tuple[float, float, float]:
+        """One step of pad friction on the base; returns the new (vx, vy, r) in `E`.
+
+        The pads carry ``load`` [N] in all, shared equally; None: m g (statically).
+        """
         if self.resting:
             return 0.0, 0.0, 0.0
         p = self.params
         veh = p.vehicle
         dt = p.dt
-        n = p.pad_friction * veh.mass * GRAVITY / len(self._pads)
+        if load is None:
+            n = p.pad_friction * veh.mass * GRAVITY / len(self._pads)
+        else:
+            n = p.pad_friction * load / len(self._pads)
         fX = fY = mz = 0.0
         rel = []
         for (qx, qy) in self._pads:

@@ -6,6 +6,9 @@ One :meth:`Simulation.step` is one fixed step (1 ms) of simulated time:
    inverters by receive id, the relay module by the keep-alive id; others are
    ignored), once-replies are queued;
 2. the relay module applies its time-out; the lifting brake follows the relay;
+   while its pads drop, the vertical model of the drop runs over the step (20
+   sub-steps of 50 µs, :class:`wmds_sim.core.brake.PadDrop`) and gives the mean
+   wheel and pad loads the base's step uses;
 3. each inverter applies its CAN time-out and gives its torque command (the
    steer drives from their position loop);
 4. the base dynamics advance one step;
@@ -30,7 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from .brake import BrakeState, LiftingBrake
+from .brake import BrakeState, LiftingBrake, PadDrop
 from .config import SimConfig
 from .dynamics import BaseDynamics, BaseState, kinetic_energy
 from .inverter import InverterEmulator
@@ -73,7 +76,8 @@ class Simulation:
             config.relay_keepalive_id, config.relay_status_id, config.relay_timeout,
             config.relay_rearm_frames, config.relay_status_period)
         start = BrakeState.PADS_DOWN if config.start_on_pads else BrakeState.PADS_UP
-        self.brake = LiftingBrake(config.release_delay, config.brake_reset_delay, start)
+        drop = None if config.pad_drop is None else PadDrop(config.pad_drop)
+        self.brake = LiftingBrake(config.release_delay, config.brake_reset_delay, start, drop)
         if start.on_pads:
             self.dyn.on_pads = True
             self.dyn.resting = True
@@ -118,9 +122,11 @@ class Simulation:
         for frame in frames:
             out.extend(self.deliver(frame, t))
         closed = self.relay.update(t)
-        state = self.brake.update(t, closed, self.dyn.resting)
+        brake = self.brake
+        state = brake.update(t, closed, self.dyn.resting)
+        contact = None if state is BrakeState.PADS_UP else brake.contact(self.dt)
         cmds = [inv.torque_command(t) for inv in self.inverters]
-        self.dyn.step(cmds[:3], cmds[3:], state.on_pads)
+        self.dyn.step(cmds[:3], cmds[3:], state.on_pads and contact is None, contact)
         self.steps += 1
         self.dyn.t = t1 = self.t
         self._measure()

@@ -119,6 +119,36 @@ def test_energy_ledger_closes_while_driving_steering_and_braking_on_pads() -> No
     assert ledger.electrical > ledger.drive_work + ledger.steer_work
 
 
+def test_energy_ledger_closes_through_a_drop_of_the_pads() -> None:
+    """Wheels and pads sharing the load, airborne, pads alone (the contact path)."""
+    dyn = BaseDynamics(_plant('press_on_band'))
+    weight = PROTO.mass * GRAVITY
+    for k in range(3000):
+        t = k * 1e-3
+        drive = [300.0, 250.0 * math.cos(5 * t), 200.0]
+        steer = [steer_servo_torque(SERVO, 0.3 * math.sin(2 * t + i) - dyn.steer[i],
+                                    dyn.steer_rate[i]) for i in range(3)]
+        contact = None
+        if k > 1500:   # a made-up drop: shared, airborne, on the pads alone, an impact
+            phase = (k // 50) % 4
+            contact = ((0.5 * weight, 0.6 * weight), (0.0, 0.0), (0.0, weight),
+                       (0.0, 3.0 * weight))[phase]
+        dyn.step(drive, steer, contact=contact)
+    ledger = dyn.energy
+    assert ledger.pad_loss > 0.0 and ledger.tire_loss > 0.0
+    assert abs(ledger.residual(kinetic_energy(dyn))) < 1e-9 * ledger.drive_work
+
+
+def test_airborne_nothing_touches_the_base() -> None:
+    dyn = BaseDynamics(_plant())
+    dyn.set_motion(2.0, 0.5, 0.3)
+    state = (dyn.vx, dyn.vy, dyn.r)
+    for _ in range(100):
+        dyn.step([500.0] * 3, [0.0] * 3, contact=(0.0, 0.0))
+    assert (dyn.vx, dyn.vy, dyn.r) == state and dyn.fz == [0.0] * 3
+    assert dyn.omega[0] > 2.0 / PROTO.wheel_radius     # the drive spins the wheel in the air
+
+
 def test_the_base_stands_still_without_creep() -> None:
     dyn = BaseDynamics(_plant())
     dyn.steer = [0.3, -1.0, 2.0]

@@ -442,7 +442,8 @@ def test_emergency_stop_end_to_end_over_the_bus(tolerant_plant: Plant) -> None:
     print(f'emergency stop over the bus from {v0:.2f} m/s: {distance:.3f} m '
           f'(pads alone {v0 ** 2 / (2 * decel):.3f} m)')
     # the base coasts, still driven, until the time-out and the release delay (20 ms)
-    # at about 3 m/s², then slides on the pads
+    # at about 3 m/s², then slides on the pads (the drop: a little longer than on pads
+    # carrying m g from the start, the airborne phases)
     coast = E2E_TIMEOUT + 0.05
     v1 = v0 + 3.5 * coast
     assert v0 ** 2 / (2 * decel) < distance < coast * v1 + v1 ** 2 / (2 * decel)

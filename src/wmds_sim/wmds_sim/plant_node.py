@@ -32,7 +32,9 @@ Publications
 /wmds/odom : nav_msgs/Odometry, odom → base_link, at ``sensor_rate``
 /wmds/imu : sensor_msgs/Imu, base_link, at ``sensor_rate``
 /diagnostics, /wmds/heartbeat : the node's health; the status carries the relay,
-    brake and inverter states as key-value pairs
+    brake and inverter states as key-value pairs, and the drop of the pads (``drop_*``:
+    base height, loads, airborne time, pad load peak of the last drop; published at
+    once when a drop settles, so its final figures are in the bag)
 
 Services
 --------
@@ -197,6 +199,7 @@ class PlantNode(WmdsNode):
             f'steer mode {self.cfg.inverters[3].mode.value}, '
             f'brake {self.sim.brake.state.value} (release delay {self.cfg.release_delay:g} s, '
             f'μ_pad {plant.pad_friction:g})')
+        self._drop_reported = self.sim.brake.pads_down_at
 
     # ------------------------------------------------------------------ hooks
     def _apply_hooks(self, values: dict[str, Any]) -> None:
@@ -277,7 +280,11 @@ class PlantNode(WmdsNode):
                 self._publish(sim.measurement())
         self.health.beat()
         self._ticks += 1
-        if self._ticks % _DIAG_EVERY == 0:
+        if self.sim.brake.pads_down_at != self._drop_reported:  # a drop has settled
+            self._drop_reported = self.sim.brake.pads_down_at
+            self._report()
+            self.health.publish()
+        elif self._ticks % _DIAG_EVERY == 0:
             self._report()
 
     def _send(self, frames: list[CanFrame]) -> None:
@@ -329,6 +336,18 @@ class PlantNode(WmdsNode):
         h.set_value('frames_sent', self._sent)
         h.set_value('frames_ignored', sim.ignored_frames + self._rx.malformed)
         h.set_value('wheel_lift_steps', sim.dyn.wheel_lift_steps)
+        drop = sim.brake.drop
+        if drop is not None:
+            h.set_value('drop_height_mm', f'{drop.height * 1e3:.2f}')
+            h.set_value('drop_pad_load_n', f'{drop.pad_load:.0f}')
+            h.set_value('drop_wheel_load_n', f'{drop.wheel_load:.0f}')
+            h.set_value('drop_airborne_s', f'{drop.airborne:.4f}')
+            h.set_value('drop_airborne_phases', drop.airborne_phases)
+            h.set_value('drop_pad_load_peak_n', f'{drop.pad_load_peak:.0f}')
+            h.set_value('drop_settled_at_s', '' if sim.brake.pads_down_at is None
+                        else f'{sim.brake.pads_down_at:.3f}')
+            rated = drop.params.pad_load_max
+            h.set_value('drop_pad_overload', drop.pad_load_peak > rated)
         h.set_value('energy_electrical_j', f'{sim.dyn.energy.electrical:.1f}')
         if sim.dyn.wheel_lift_steps:
             h.warn('wheel_lift', f'a wheel load came out negative in {sim.dyn.wheel_lift_steps} '

@@ -247,22 +247,27 @@ class PadDrop:
         self._cw3 = 3.0 * params.wheel_damping
         #: static ride height on the wheels [m]
         self.z_ride = -params.mass * gravity / self._kw3
-        self.reset_on_wheels()
+        self.begin()
 
-    def reset_on_wheels(self) -> None:
-        """At rest at the ride height, the pads up and cocked (a new drop starts here)."""
-        self.z = self.z_ride
-        self.w = self.x = self.xd = 0.0
-        self.locked = False
-        self.pad_load = 0.0
-        self.wheel_load = self.params.mass * self.gravity
+    def begin(self) -> None:
+        """A new drop: on the wheels (:meth:`reset_on_wheels`), its figures cleared."""
+        self.reset_on_wheels()
         self.touched = self._flying = False
         self.airborne = 0.0
         self.airborne_phases = 0
         self.pad_load_peak = 0.0
 
+    def reset_on_wheels(self) -> None:
+        """At rest at the ride height, the pads up and cocked (the last drop's figures kept)."""
+        self.z = self.z_ride
+        self.w = self.x = self.xd = 0.0
+        self.locked = False
+        self.pad_load = 0.0
+        self.wheel_load = self.params.mass * self.gravity
+        self._flying = False
+
     def reset_on_pads(self) -> None:
-        """At rest on the locked pads, statically loaded (power-up on the pads)."""
+        """At rest on the locked pads, statically loaded (the last drop's figures kept)."""
         p = self.params
         self.reset_on_wheels()
         squeeze = p.mass * self.gravity / (p.pad_units * p.pad_stiffness)
@@ -297,9 +302,7 @@ class PadDrop:
         """
         weight = self.params.mass * self.gravity
         if self.locked:
-            figures = self.touched, self.airborne, self.airborne_phases, self.pad_load_peak
             self.reset_on_pads()
-            self.touched, self.airborne, self.airborne_phases, self.pad_load_peak = figures
         else:
             f = weight / (self.pad_load + self.wheel_load)
             self.pad_load *= f
@@ -431,7 +434,7 @@ class LiftingBrake:
         if nxt is BrakeState.DROPPING:
             self.relay_opened_at = t
             if self.drop is not None:
-                self.drop.reset_on_wheels()
+                self.drop.begin()
         elif nxt is BrakeState.PADS_DOWN and event == 'delay_over':
             self.pads_down_at = t
             if self.drop is not None:

@@ -3,7 +3,8 @@
 The figures of each command are checked against an independent computation on
 its own bag (read with mcap_ros2 here, header stamps): the acceleration error
 quantiles against numpy, the stop distance against ∫ v dt of the odometry, the
-mean deceleration against Δv/Δt and against the pads' μ_pad·g.
+mean deceleration against Δv/Δt and against the pads' μ_pad·g, the plant's airborne
+time against the odometry's samples of unchanged speed (nothing brakes in the air).
 """
 
 from __future__ import annotations
@@ -115,10 +116,21 @@ def test_estop_figures_match_the_odometry(tmp_path: Path) -> None:
     assert doc['stop_time_s'] == pytest.approx(t[i1] - t_open, abs=0.02)
     decel = (speed[i0] - speed[i1]) / (t[i1] - t_open)
     assert doc['decel_mean_mps2'] == pytest.approx(decel, rel=0.1)
-    # the plant's pads: μ_pad = 0.7 of the prototype, load m g
+    # the plant's pads: μ_pad = 0.7 of the prototype, on average about the load m g
     assert doc['decel_mean_mps2'] == pytest.approx(0.7 * GRAVITY, rel=0.3)
-    assert doc['decel_peak_mps2'] >= doc['decel_mean_mps2'] * 0.9
-    assert doc['airborne_s'] == 0.0
-    model = doc['model']
-    assert model['airborne_s'] > 0.0
-    assert model['stop_distance_m'] > 0.0
+    # the impact peaks of the dynamic pad load brake far harder than μ_pad·g
+    assert doc['decel_peak_mps2'] > 1.5 * 0.7 * GRAVITY
+    # airborne: the speed stays exactly the same from one 5 ms sample to the next
+    # (noise-free odometry). A lower bound of the plant's figure: each phase's partial
+    # intervals at its ends are not counted, and a late hop after the base has stopped
+    # shows in no speed; most of it comes while the base still slides
+    after = speed[i0:]
+    same = (after[1:] == after[:-1]) & (after[1:] > 0.0)
+    flying = float(np.count_nonzero(same)) * 0.005
+    drop = doc['plant_drop']
+    assert drop['settled'] and drop['airborne_phases'] >= 1
+    assert flying > 0.05
+    assert flying - 1e-3 <= doc['airborne_s'] and flying >= 0.6 * doc['airborne_s']
+    model = doc['model']   # the same vertical dynamics alone: the same airborne time
+    assert model['airborne_s'] == pytest.approx(doc['airborne_s'], abs=2e-3)
+    assert model['stop_distance_m'] == pytest.approx(doc['stop_distance_m'], rel=0.1)

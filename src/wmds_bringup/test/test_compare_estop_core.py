@@ -74,3 +74,32 @@ def test_ramp_csv_reaches_the_speed() -> None:
     assert rows[-1, 0] >= 3.4 and not rows[:, 2:].any()
     with pytest.raises(ValueError):
         estop.ramp_csv(0.0, 1.0, 1.0)
+
+
+def _status(airborne: str, settled_at: str, state: str) -> dict[str, str]:
+    return {'drop_airborne_s': airborne, 'drop_airborne_phases': '3',
+            'drop_pad_load_peak_n': '21504', 'drop_pad_overload': 'True',
+            'drop_settled_at_s': settled_at, 'brake_state': state}
+
+
+def test_the_plants_drop_figures_are_its_last_status_after_the_opening() -> None:
+    from wmds_bringup.commands.estop import plant_drop_figures
+    plant = [(9.0, _status('0.9', '1.0', 'pads_down')),       # an earlier drop: before
+             (10.3, _status('0.1000', '', 'dropping')),
+             (11.2, _status('0.1727', '11.100', 'pads_down'))]
+    drop = plant_drop_figures(plant, 10.0)
+    assert drop['airborne_s'] == 0.1727 and drop['settled']
+    assert drop['airborne_phases'] == 3 and drop['pad_overload']
+    assert not plant_drop_figures(plant[:2], 10.0)['settled']
+    with pytest.raises(ValueError, match='no /diagnostics status of the plant'):
+        plant_drop_figures(plant[:1], 10.0)
+
+
+def test_the_model_beside_uses_the_profiles_plant_parameters() -> None:
+    from wmds_bringup.commands.estop import model_figures
+    from wmds_common.core.profiles import load_profile
+    from wmds_sim.core.brake import PadDropParams, simulate_stop
+    doc = model_figures(load_profile('prototype'), 2.4)
+    r = simulate_stop(PadDropParams(mass=1302.0, pad_friction=0.7), 2.4, release_delay=0.02)
+    assert doc['stop_distance_m'] == r.stop_distance and doc['airborne_s'] == r.airborne
+    assert doc['release_delay_s'] == 0.02 and doc['airborne_s'] > 0.1

@@ -8,12 +8,16 @@ From the bag: the relay opening (/safety/relay_closed turning false, log time)
 and the base's speed (/wmds/odom) give the figures of
 :func:`wmds_bringup.core.estop.stop_figures`.
 
-``airborne_s`` is what the plant shows: its brake (wmds_sim.core.brake
-``LiftingBrake`` with the planar pads of ``dynamics``) has no vertical motion, so
-0. Beside it, ``model``: the same figures from the lifting brake's drop model
-(``simulate_stop``, vertical dynamics, dynamic pad load, airborne phases) for the
-measured speed and the profile's mass, published parameters and named
-assumptions (wmds_sim.core.brake.PadDropParams).
+``airborne_s`` is what the plant shows: its brake integrates the drop of the pads
+(wmds_sim.core.brake ``PadDrop``: vertical dynamics, the pads braking with μ_pad
+times the dynamic pad load) and reports the time the base spent off every contact
+patch on /diagnostics (``drop_airborne_s``, with the drop's other ``drop_*`` keys,
+published at once when the drop settles); the command takes the last plant status
+in the bag after the opening (``plant_drop``: its keys; ``settled`` false when the
+recording ended before the drop settled: the figures are then those so far).
+Beside them, ``model``: the same figures from ``simulate_stop`` (the same vertical
+dynamics with a straight slide and no tires) for the measured speed and the
+profile's parameters (the plant's ``PadDropParams`` and ``release_delay``).
 
 Exit code 0 when the stop was recorded and analysed, 1 otherwise, 2 bad arguments.
 """
@@ -52,38 +56,76 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the nodes' output too")
 
 
-def bag_series(bag: Path) -> tuple[Any, Any, float | None]:
-    """(odom log times [s], speeds [m/s], relay opening [s] or None) from the bag."""
+def bag_series(bag: Path) -> tuple[Any, Any, float | None, list[tuple[float, dict[str, str]]]]:
+    """Read the stop from the bag.
+
+    Returns the odometry's log times [s] and speeds [m/s], the relay opening [s] or
+    None, and the plant's /diagnostics key-values that carry the drop's keys, as
+    (log time [s], values) in time order.
+    """
     from mcap_ros2.reader import read_ros2_messages
     import numpy as np
 
     from wmds_common import topics
     t, v, closed_at, opened = [], [], None, None
-    for item in read_ros2_messages(os.fspath(bag), topics=[topics.ODOM, topics.RELAY_CLOSED]):
+    plant: list[tuple[float, dict[str, str]]] = []
+    for item in read_ros2_messages(os.fspath(bag), topics=[topics.ODOM, topics.RELAY_CLOSED,
+                                                           topics.DIAGNOSTICS]):
         ts = item.log_time_ns * 1e-9
-        if item.channel.topic == topics.ODOM:
+        topic = item.channel.topic
+        if topic == topics.ODOM:
             lin = item.ros_msg.twist.twist.linear
             t.append(ts)
             v.append(float(np.hypot(lin.x, lin.y)))
+        elif topic == topics.DIAGNOSTICS:
+            for st in item.ros_msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if st.name == 'plant' and 'drop_airborne_s' in values:
+                    plant.append((ts, values))
         elif item.ros_msg.data:
             closed_at = ts
         elif closed_at is not None and opened is None:
             opened = ts  # the first opening after the relay was closed
     order = np.argsort(np.asarray(t))
-    return np.asarray(t)[order], np.asarray(v)[order], opened
+    plant.sort(key=lambda entry: entry[0])
+    return np.asarray(t)[order], np.asarray(v)[order], opened, plant
+
+
+def plant_drop_figures(plant: list[tuple[float, dict[str, str]]], opened: float
+                       ) -> dict[str, Any]:
+    """The drop as the plant reported it: its last status after the opening ``opened`` [s].
+
+    Raises ValueError when the bag has no such status.
+    """
+    after = [values for ts, values in plant if ts > opened]
+    if not after:
+        raise ValueError('the bag has no /diagnostics status of the plant with the drop '
+                         '(drop_* keys) after the relay opened')
+    last = after[-1]
+    return {'source': "the plant's /diagnostics (drop_* keys), its last status in the bag",
+            'airborne_s': float(last['drop_airborne_s']),
+            'airborne_phases': int(last['drop_airborne_phases']),
+            'pad_load_peak_n': float(last['drop_pad_load_peak_n']),
+            'pad_overload': last['drop_pad_overload'] == 'True',
+            'settled': last['drop_settled_at_s'] != '' and last['brake_state'] != 'dropping'}
 
 
 def model_figures(profile: Any, speed: float) -> dict[str, Any]:
-    """The drop model's stop for the profile's mass at ``speed``."""
-    from wmds_sim.core.brake import PadDropParams, simulate_stop
-    plant = profile.for_node('plant')
-    mass, mu = float(plant['mass']), float(plant.get('pad_friction', 0.7))
-    r = simulate_stop(PadDropParams(mass=mass, pad_friction=mu), speed)
-    return {'source': 'wmds_sim.core.brake.simulate_stop (PadDropParams defaults, the '
-                      "profile's mass and pad_friction)", 'mass_kg': mass, 'pad_friction': mu,
+    """The drop model's stop at ``speed`` with the profile's plant parameters."""
+    from wmds_sim.core.brake import simulate_stop
+    from wmds_sim.core.config import SimConfig
+    cfg = SimConfig.from_params(profile.for_node('plant'))
+    drop = cfg.pad_drop
+    assert drop is not None
+    r = simulate_stop(drop, speed, release_delay=cfg.release_delay)
+    return {'source': "wmds_sim.core.brake.simulate_stop (the profile's plant parameters: "
+                      'PadDropParams, release_delay)',
+            'mass_kg': drop.mass, 'pad_friction': drop.pad_friction,
+            'release_delay_s': cfg.release_delay,
             'stop_time_s': r.stop_time, 'stop_distance_m': r.stop_distance,
             'decel_mean_mps2': r.decel_mean, 'decel_peak_mps2': r.decel_peak,
-            'airborne_s': r.airborne, 'pad_overload': r.pad_overload}
+            'airborne_s': r.airborne, 'pad_load_peak_n': r.pad_load_peak,
+            'pad_overload': r.pad_overload}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -140,16 +182,21 @@ def main(args: argparse.Namespace) -> int:
     if not bag.is_file():
         print(f'wmds estop: no bag at {bag}', file=sys.stderr)
         return 1
-    t, v, opened = bag_series(bag)
+    t, v, opened, plant = bag_series(bag)
     if opened is None:
         print('wmds estop: the bag shows no relay opening after it closed', file=sys.stderr)
         return 1
     try:
         doc: dict[str, Any] = stop_figures(t, v, opened)
+        drop = plant_drop_figures(plant, opened)
     except ValueError as exc:
         print(f'wmds estop: {exc}', file=sys.stderr)
         return 1
-    doc['airborne_s'] = 0.0
+    if not drop['settled']:
+        print('wmds estop: the recording ended before the drop settled: the airborne time '
+              'is that so far (a longer --after)', file=sys.stderr)
+    doc['airborne_s'] = drop['airborne_s']
+    doc['plant_drop'] = drop
     doc['bag'] = str(bag)
     doc['requested_speed_mps'] = args.speed
     doc['model'] = model_figures(profile, doc['speed_at_trip_mps'])

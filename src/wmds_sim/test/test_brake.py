@@ -1,5 +1,8 @@
-"""Lifting brake: the drop on the plant against the drop model, the pad force following the
-dynamic load, yaw braking, rest without chatter, the sequence."""
+"""Lifting brake: the plant's drop against the model, the pad force, yaw, rest, sequence.
+
+The plant's stop against simulate_stop, the pad force following the dynamic load,
+yaw braking, rest without chatter, the brake's table with and without a drop.
+"""
 
 from collections.abc import Callable
 import math

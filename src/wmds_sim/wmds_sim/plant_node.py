@@ -325,7 +325,8 @@ class PlantNode(WmdsNode):
         h.set_value('estop_pressed', sim.relay.estop_pressed)
         h.set_value('relay_open_reason', '' if sim.relay.closed else sim.relay.open_reason)
         h.set_value('brake_state', sim.brake.state.value)
-        h.set_value('base_at_rest_on_pads', sim.dyn.resting)
+        # at rest on the pads once they carry statically (a drop settled), not during it
+        h.set_value('base_at_rest_on_pads', sim.dyn.resting and sim.brake.state.on_pads)
         h.set_value('speed_mps', f'{sim.dyn.speed():.3f}')
         for role, inv in zip(INVERTER_ROLES, sim.inverters, strict=True):
             h.set_value(f'{role}_enabled', inv.enabled)

@@ -559,15 +559,7 @@ class BaseDynamics:
                          + mz * 0.5 * (r0 + r1)) * dt
             en.tire_loss -= body_work + wheel_work
         self.on_pads = on_pads
-        # acceleration in DS (the frame the forces were computed in)
-        dvx, dvy = (vx1 - vx0) / dt, (vy1 - vy0) / dt
-        self.ax = c * dvx + s * dvy
-        self.ay = -s * dvx + c * dvy
-        self.vx, self.vy, self.r = vx1, vy1, r1
-        self.x += dt * vx1
-        self.y += dt * vy1
-        self.psi += dt * r1
-        self.t += dt
+        self._advance(vx0, vy0, vx1, vy1, r1, c, s)
 
     def _drop_step(self, fbx: float, fby: float, mz: float, c: float, s: float,
                    wheel_work: float, pad_load: float) -> None:
@@ -603,6 +595,16 @@ class BaseDynamics:
                 ke1 = 0.5 * m * (vx1 * vx1 + vy1 * vy1) + 0.5 * veh.yaw_inertia * r1 * r1
                 en.pad_loss += ke0 - ke1
         self.on_pads = pad_load > 0.0
+        self._advance(vx0, vy0, vx1, vy1, r1, c, s)
+
+    def _advance(self, vx0: float, vy0: float, vx1: float, vy1: float, r1: float, c: float,
+                 s: float) -> None:
+        """End a step: the new velocities [m/s, rad/s], the acceleration in DS, the pose.
+
+        ``vx0, vy0`` the earth-frame velocity before the step, ``c, s`` cos and sin of the
+        yaw the forces were computed at (the acceleration is given in that frame).
+        """
+        dt = self.params.dt
         dvx, dvy = (vx1 - vx0) / dt, (vy1 - vy0) / dt
         self.ax = c * dvx + s * dvy
         self.ay = -s * dvx + c * dvy

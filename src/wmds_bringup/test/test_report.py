@@ -222,8 +222,8 @@ def test_acceleration_errors_are_the_known_offsets(circle):
             assert keys[f'{axis}_{stat}_{unit}'] == pytest.approx(offset, abs=1e-6)
 
 
-def test_acceleration_errors_end_where_the_watchdog_tripped(tmp_path):
-    """After the trip the pads brake: those samples are not the control's errors."""
+def test_acceleration_figures_end_where_the_watchdog_tripped(tmp_path):
+    """After the trip the pads brake: those samples are not the control's, nor the drive's."""
     bag = tmp_path / 'tripped.mcap'
     info = write_circle_bag(bag, trip_at=10.0025)   # between two samples
     out = tmp_path / 'report'
@@ -233,7 +233,10 @@ def test_acceleration_errors_end_where_the_watchdog_tripped(tmp_path):
         assert keys[f'accel_error_y_{stat}_mps2'] == pytest.approx(REF_OFFSET[1], abs=1e-6)
     assert keys['trip_cause'] == 'over_speed'
     left_out = info['n'] - int(math.ceil(10.0025 * RATE))
-    assert f'{left_out} samples of /mca/accel_ref' in (out / 'report.md').read_text()
+    assert f'{left_out} samples of /wmds/imu, {left_out} of /mca/accel_ref left out' in (
+        out / 'report.md').read_text()
+    # the friction demand and the acceleration too: the circle's V²/R, not zero's share
+    assert keys['accel_q90_mps2'] == pytest.approx(V * V / R, rel=1e-6)
 
 
 def test_tilt_violations_latency_and_trip(circle):

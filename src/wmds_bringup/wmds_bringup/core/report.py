@@ -327,6 +327,9 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
     keys = out.keys
     odom_t, odom = data.arrays('odom')
     imu_t, imu = data.arrays('imu')
+    t_stop = _in_charge_until(data, imu_t, out)
+    if t_stop is not None:
+        imu_t, imu = imu_t[imu_t <= t_stop], imu[imu_t <= t_stop]
     if odom_t.size >= 2:
         keys.update(metrics.duration_stats(odom_t))
         keys.update(metrics.displacement_stats(odom[:, 0], odom[:, 1]))
@@ -356,7 +359,7 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
         out.notes.append(f'open-loop set-up ({data.setup}): acceleration errors not reported '
                          '(method.md §8 reports them for closed-loop runs)')
     elif imu_t.size >= 2 and len(data.ref_t) >= 2:
-        _accel_errors(data, imu_t, imu, out)
+        _accel_errors(data, imu_t, imu, out, t_stop)
     _tilt(data, tilt_rate_limit, out)
     _latency(data, out)
     if data.trip_cause:
@@ -437,8 +440,29 @@ def _friction(imu_t: FloatArray, imu: FloatArray, vehicle: VehicleParams, out: S
     out.series.update(mu_t=grid, mu=mu, yaw_accel_t=grid, yaw_accel=yaw_accel)
 
 
-def _accel_errors(data: SessionData, imu_t: FloatArray, imu: FloatArray, out: Summary
-                  ) -> None:
+def _in_charge_until(data: SessionData, imu_t: FloatArray, out: Summary) -> float | None:
+    """The time the watchdog first tripped after arming [s], or None; says what it cuts.
+
+    After it the relay is open and the pads, not the control, brake the base (the
+    impacts of their drop reach several g): the acceleration, friction demand and
+    acceleration error figures end there. Displacement, speed, power and the time plots
+    keep the whole session.
+    """
+    if data.stop_ns is None or data.ref_ns is None:
+        return None
+    t_stop = (data.stop_ns - data.ref_ns) * 1e-9
+    ref_t = np.asarray(data.ref_t)
+    n_imu, n_ref = int((imu_t > t_stop).sum()), int((ref_t > t_stop).sum())
+    if n_imu or n_ref:
+        out.notes.append(f'the watchdog tripped at t = {t_stop:.2f} s (the relay opened; the '
+                         'pads, not the control, braked the base): acceleration, friction '
+                         f'demand and acceleration errors end there ({n_imu} samples of '
+                         f'/wmds/imu, {n_ref} of /mca/accel_ref left out)')
+    return t_stop
+
+
+def _accel_errors(data: SessionData, imu_t: FloatArray, imu: FloatArray, out: Summary,
+                  t_stop: float | None) -> None:
     ref_t, ref = data.arrays('ref')
     grid, dt = uniform_grid(imu_t)
     if dt <= 0.0 or grid.size < 3:
@@ -446,14 +470,8 @@ def _accel_errors(data: SessionData, imu_t: FloatArray, imu: FloatArray, out: Su
     ig = _interp(grid, imu_t, imu)
     yaw_accel = _gradient(ig[:, 2], dt)
     inside = (ref_t >= imu_t[0]) & (ref_t <= imu_t[-1])
-    if data.stop_ns is not None and data.ref_ns is not None:
-        t_stop = (data.stop_ns - data.ref_ns) * 1e-9
-        after = inside & (ref_t > t_stop)
-        if after.any():
-            out.notes.append(f'acceleration errors: {int(after.sum())} samples of /mca/accel_ref '
-                             f'after the watchdog tripped (t = {t_stop:.2f} s) left out: the '
-                             'relay was open and the pads, not the control, braked the base')
-        inside &= ~after
+    if t_stop is not None:
+        inside &= ref_t <= t_stop
     if inside.sum() < 2:
         out.notes.append('/mca/accel_ref and /wmds/imu do not overlap in time: '
                          'acceleration errors left out')

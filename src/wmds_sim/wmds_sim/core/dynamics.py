@@ -537,27 +537,17 @@ class BaseDynamics:
         instead (:meth:`_pad_step`). ``wheel_work`` is the tires' work on the wheels
         over the step [J].
         """
-        p = self.params
-        veh = p.vehicle
-        dt = p.dt
+        veh = self.params.vehicle
         m = veh.mass
         en = self.energy
         vx0, vy0, r0 = self.vx, self.vy, self.r
-        fX = c * fbx - s * fby
-        fY = s * fbx + c * fby
-        vx1 = vx0 + dt * fX / m
-        vy1 = vy0 + dt * fY / m
-        r1 = r0 + dt * mz / veh.yaw_inertia
         if on_pads:
             ke0 = 0.5 * m * (vx0 * vx0 + vy0 * vy0) + 0.5 * veh.yaw_inertia * r0 * r0
             vx1, vy1, r1 = self._pad_step(vx0, vy0, r0, c, s)
             ke1 = 0.5 * m * (vx1 * vx1 + vy1 * vy1) + 0.5 * veh.yaw_inertia * r1 * r1
             en.pad_loss += ke0 - ke1
         else:
-            self.resting = False
-            body_work = (fX * 0.5 * (vx0 + vx1) + fY * 0.5 * (vy0 + vy1)
-                         + mz * 0.5 * (r0 + r1)) * dt
-            en.tire_loss -= body_work + wheel_work
+            vx1, vy1, r1 = self._tire_motion(fbx, fby, mz, c, s, wheel_work)
         self.on_pads = on_pads
         self._advance(vx0, vy0, vx1, vy1, r1, c, s)
 
@@ -570,25 +560,15 @@ class BaseDynamics:
         give; nothing of the pads' while ``pad_load`` is 0 (the base airborne, or
         still on its wheels). A base at rest on its pads stays at rest while they carry.
         """
-        p = self.params
-        veh = p.vehicle
-        dt = p.dt
+        veh = self.params.vehicle
         m = veh.mass
         en = self.energy
-        vx0, vy0, r0 = self.vx, self.vy, self.r
+        vx0, vy0 = self.vx, self.vy
         if self.resting and pad_load > 0.0:
             vx1 = vy1 = r1 = 0.0
             en.tire_loss -= wheel_work
         else:
-            self.resting = False
-            fX = c * fbx - s * fby
-            fY = s * fbx + c * fby
-            vx1 = vx0 + dt * fX / m
-            vy1 = vy0 + dt * fY / m
-            r1 = r0 + dt * mz / veh.yaw_inertia
-            body_work = (fX * 0.5 * (vx0 + vx1) + fY * 0.5 * (vy0 + vy1)
-                         + mz * 0.5 * (r0 + r1)) * dt
-            en.tire_loss -= body_work + wheel_work
+            vx1, vy1, r1 = self._tire_motion(fbx, fby, mz, c, s, wheel_work)
             if pad_load > 0.0:
                 ke0 = 0.5 * m * (vx1 * vx1 + vy1 * vy1) + 0.5 * veh.yaw_inertia * r1 * r1
                 vx1, vy1, r1 = self._pad_step(vx1, vy1, r1, c, s, pad_load)
@@ -596,6 +576,28 @@ class BaseDynamics:
                 en.pad_loss += ke0 - ke1
         self.on_pads = pad_load > 0.0
         self._advance(vx0, vy0, vx1, vy1, r1, c, s)
+
+    def _tire_motion(self, fbx: float, fby: float, mz: float, c: float, s: float,
+                     wheel_work: float) -> tuple[float, float, float]:
+        """The velocities after the step under the tire forces alone (semi-implicit Euler).
+
+        ``fbx, fby`` [N] in `DS`, turned into `E` by ``c, s``; ``mz`` [N m]. Books the
+        tires' losses (``wheel_work``: their work on the wheels [J]); the base moves.
+        """
+        veh = self.params.vehicle
+        dt = self.params.dt
+        m = veh.mass
+        vx0, vy0, r0 = self.vx, self.vy, self.r
+        self.resting = False
+        fX = c * fbx - s * fby
+        fY = s * fbx + c * fby
+        vx1 = vx0 + dt * fX / m
+        vy1 = vy0 + dt * fY / m
+        r1 = r0 + dt * mz / veh.yaw_inertia
+        body_work = (fX * 0.5 * (vx0 + vx1) + fY * 0.5 * (vy0 + vy1)
+                     + mz * 0.5 * (r0 + r1)) * dt
+        self.energy.tire_loss -= body_work + wheel_work
+        return vx1, vy1, r1
 
     def _advance(self, vx0: float, vy0: float, vx1: float, vy1: float, r1: float, c: float,
                  s: float) -> None:

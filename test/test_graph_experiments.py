@@ -103,10 +103,14 @@ def test_estop_figures_match_the_odometry(tmp_path: Path) -> None:
     assert code == 0, output
     assert doc['speed_at_trip_mps'] == pytest.approx(2.4, rel=0.1)
     topics = read_bag(doc['bag'])
-    t, v = series(topics['/wmds/odom'], 'twist.twist.linear.x', 'twist.twist.linear.y')
+    _, v = series(topics['/wmds/odom'], 'twist.twist.linear.x', 'twist.twist.linear.y')
     speed = np.hypot(v[:, 0], v[:, 1])
-    # the relay opening from the bag (the first false after a true), the odometry by its
-    # header stamps, the integral and the difference quotient computed here
+    # the relay opening from the bag (the first false after a true) and the odometry on
+    # one clock, the recorder's log times, as the command defines them (header stamps
+    # would mix the plant's clock with the log time of the opening: on a loaded host the
+    # delivery lag between them moved the distance by 20 mm); the integral and the
+    # difference quotient computed here
+    t = np.array([ts for ts, _ in topics['/wmds/odom']])
     t_open = _relay_opened(topics)
     i0 = int(np.searchsorted(t, t_open))
     i1 = i0 + int(np.flatnonzero(speed[i0:] < 0.01)[0])

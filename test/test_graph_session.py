@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from wmds_bringup.graph import LONG_HOST_STALLS
 from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds, series,
-                                        tolerant_profile)
+                                        TEST_TIMEOUT_FACTOR, tolerant_profile)
 from wmds_common.stall_monitor import AFTERMATH
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
@@ -49,13 +49,13 @@ T_JUNCTION_DURATION = 40.0
 T_JUNCTION_SCALING = '0.5'
 
 
-def _session(tmp: Path, *args: str) -> dict[str, Any]:
-    """One session, time-outs x TEST_TIMEOUT_FACTOR; again if a host stall still tripped it.
+def _session(tmp: Path, *args: str, factor: float = TEST_TIMEOUT_FACTOR) -> dict[str, Any]:
+    """One session, time-outs x ``factor``; again if a host stall still tripped it.
 
     See wmds_bringup.graph_testing: these tests are functional, the profile's 50 ms
     are proven by the watchdog's tests and measured by ``wmds bench``.
     """
-    profile = tolerant_profile(tmp)
+    profile = tolerant_profile(tmp, factor=factor)
 
     def attempt(number: int) -> dict[str, Any]:
         bag = tmp / f'session_{number}.mcap'
@@ -227,8 +227,11 @@ def test_t_junction_shutdown_locks_inverters_and_opens_the_relay_before_the_plan
 def eight_track(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     tmp = tmp_path_factory.mktemp('eight_track')
     fence = '[-150.0,-150.0,150.0,-150.0,150.0,150.0,-150.0,150.0]'
+    # 67 s of track: time-outs x4, as a noisy CI host stalled a recorder heartbeat past
+    # x2 without a stall long enough to name
     yield _session(tmp, '--maneuver', 'eight_track', '--setup', 'dynCLC',
-                   '--param', f'watchdog:workspace_polygon:={fence}')
+                   '--param', f'watchdog:workspace_polygon:={fence}',
+                   factor=2.0 * TEST_TIMEOUT_FACTOR)
 
 
 def test_eight_track_through_the_whole_graph(eight_track: dict[str, Any]) -> None:

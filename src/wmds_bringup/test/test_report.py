@@ -353,3 +353,57 @@ def test_a_manual_trip_after_the_manoeuvre_is_the_sessions_end_not_a_trip(
                                         decoded=SimpleNamespace(data=True)))
     messages.sort(key=lambda m: m.log_time_ns)
     assert collect(messages, names).trip_cause == expected
+
+
+def test_heartbeat_silences_while_armed_name_the_node_and_the_margin(tmp_path):
+    # Armed at 1 s, tripped at 3 s; beats every 20 ms from 0 s. 'steady' never pauses,
+    # 'paused' skips the beats between 2.00 and 2.10 s (a 100 ms silence, ended 1.10 s
+    # after arming), 'crashed' stops after its beat at 2.5 s (silent until the trip),
+    # and every beat reaches the bag 3 ms after its stamp. A 200 ms pause before
+    # arming (0.30 to 0.50 s) must not count.
+    defs = DefinitionSource(ament_prefixes(sys.prefix))
+    bag, out = tmp_path / 'beats.mcap', tmp_path / 'report'
+    armed, tripped, period, lag = 1.0, 3.0, 0.02, 0.003
+    with open(bag, 'wb') as f:
+        w = Writer(f)
+        header = w.register_msgdef('std_msgs/msg/Header',
+                                   defs.definition('std_msgs/msg/Header').text)
+        diag = w.register_msgdef('diagnostic_msgs/msg/DiagnosticArray',
+                                 defs.definition('diagnostic_msgs/msg/DiagnosticArray').text)
+        w.add_attachment(T0_NS, T0_NS, 'params/test.yaml', 'application/yaml',
+                         b'watchdog:\n  ros__parameters:\n    heartbeat_timeout: 0.05\n')
+        for t, state, cause in ((armed, 'ARMED', ''), (tripped, 'TRIPPED', 'manual_trip')):
+            log = T0_NS + int(round(t * 1e9))
+            w.write_message('/safety/state', diag, {
+                'header': {'stamp': _stamp(t), 'frame_id': ''},
+                'status': _safety_state(state, cause, cause)}, log, log)
+        for k in range(int(round(3.5 / period)) + 1):
+            t = k * period
+            for node in ('steady', 'paused', 'crashed'):
+                if node == 'paused' and (2.0 < t < 2.09 or 0.3 < t < 0.49):
+                    continue
+                if node == 'crashed' and t > 2.5 + 1e-9:
+                    continue
+                log = T0_NS + int(round((t + lag) * 1e9))
+                w.write_message('/wmds/heartbeat', header,
+                                {'stamp': _stamp(t), 'frame_id': node}, log, log)
+        w.finish()
+    assert wmds(['report', str(bag), '--out', str(out)]) == 0
+    text = (out / 'report.md').read_text()
+    section = text.split('## Heartbeats while armed', 1)[1].split('\n## ', 1)[0]
+    rows = {cells[0]: cells[1:] for cells in
+            ([c.strip() for c in line.strip('|').split('|')] for line in section.splitlines()
+             if line.startswith('| ') and not line.startswith('| node'))}
+    assert set(rows) == {'steady', 'paused', 'crashed'}
+    # beats, sent p50, sent p99, longest silence [ms], ended at [s after arming], margin [ms]
+    beats_in_window = int(round((tripped - armed) / period))   # stamps 1.00+lag ... 2.98+lag
+    assert int(rows['steady'][0]) == beats_in_window
+    assert float(rows['steady'][3]) == pytest.approx(1e3 * period, abs=0.2)
+    assert float(rows['steady'][5]) == pytest.approx(1e3 * (0.05 - period), abs=0.2)
+    assert float(rows['paused'][1]) == pytest.approx(1e3 * period, abs=0.05)
+    assert float(rows['paused'][3]) == pytest.approx(100.0, abs=0.2)   # 2.00 → 2.10 s
+    assert float(rows['paused'][4]) == pytest.approx(2.10 + lag - armed, abs=0.005)
+    assert float(rows['paused'][5]) == pytest.approx(-50.0, abs=0.2)
+    assert float(rows['crashed'][3]) == pytest.approx(1e3 * (tripped - 2.5 - lag), abs=0.2)
+    assert float(rows['crashed'][4]) == pytest.approx(tripped - armed, abs=0.005)
+    assert 'margin to the 50 ms time-out' in section

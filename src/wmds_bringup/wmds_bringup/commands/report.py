@@ -6,7 +6,8 @@ to its last complete chunk) and writes ``DIR/summary.json`` (the cli.md keys
 that apply), ``DIR/report.md`` and PNG figures. The vehicle parameters come
 from the bag's ``wmds_session`` record (the recorder writes the profile's
 values), else from ``--profile``; the tilt-rate limit from the ``mca`` section
-of the parameter file attached to the bag (or of ``--profile``).
+and the heartbeat time-out from the ``watchdog`` section of the parameter file
+attached to the bag (or of ``--profile``).
 """
 
 from __future__ import annotations
@@ -48,10 +49,11 @@ def _vehicle_from_bag(metadata: dict[str, dict[str, str]]) -> dict[str, Any] | N
     return values
 
 
-def _tilt_limit(sections: dict[str, Any]) -> float | None:
-    for key in ('mca', '/mca'):
+def _positive(sections: dict[str, Any], node: str, name: str) -> float | None:
+    """A node's positive, finite parameter from the profile's sections, or None."""
+    for key in (node, f'/{node}'):
         params = (sections.get(key) or {}).get('ros__parameters') or {}
-        value = params.get('tilt_rate_limit')
+        value = params.get(name)
         if isinstance(value, int | float) and math.isfinite(value) and value > 0:
             return float(value)
     return None
@@ -101,7 +103,8 @@ def summarize_bag(bag: Path, profile: str | None = None, progress: bool = False,
                    wheel_cmd=tp.WHEEL_CMD, accel_ref=tp.ACCEL_REF, tilt=tp.TILT,
                    safety_state=tp.SAFETY_STATE, diagnostics=tp.DIAGNOSTICS, rosout='/rosout',
                    parameter_events='/parameter_events', drive_joints=tp.DRIVE_JOINTS,
-                   steer_joints=tp.STEER_JOINTS, vehicle_done=tp.VEHICLE_DONE)
+                   steer_joints=tp.STEER_JOINTS, vehicle_done=tp.VEHICLE_DONE,
+                   heartbeat=tp.HEARTBEAT)
     result = BagReadResult()
 
     def messages() -> Any:
@@ -125,7 +128,8 @@ def summarize_bag(bag: Path, profile: str | None = None, progress: bool = False,
         sections = {k: {'ros__parameters': v} for k, v in prof.sections.items()}
         source = f'profile {prof.path}'
     vehicle = VehicleParams.from_params(values, source) if values is not None else None
-    summary = summarize(data, vehicle, _tilt_limit(sections), open_loop_errors)
+    summary = summarize(data, vehicle, _positive(sections, 'mca', 'tilt_rate_limit'),
+                        open_loop_errors, _positive(sections, 'watchdog', 'heartbeat_timeout'))
     if not result.complete:
         summary.notes.insert(0, f'the bag ends without its summary ({result.error}): read up '
                                 'to its last complete chunk (a recorder killed mid-session?)')

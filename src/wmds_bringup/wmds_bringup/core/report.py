@@ -71,6 +71,7 @@ class Topics:
     drive_joints: tuple[str, ...]
     steer_joints: tuple[str, ...]
     vehicle_done: str = ''   # the input's "manoeuvre done" (see :func:`collect`)
+    heartbeat: str = ''      # /wmds/heartbeat (see :func:`_liveness`)
 
 
 def _stamp_ns(msg: Any, fallback_ns: int) -> int:
@@ -110,6 +111,9 @@ class SessionData:
     trip_message: str = ''
     done_ns: int | None = None   # log time of the first "manoeuvre done" [ns]
     armed_seen: bool = False
+    armed_ns: int | None = None  # log time of the first ARMED state [ns]
+    #: node name (the heartbeat's frame_id) → (log time, header stamp) of each beat [ns]
+    heartbeats: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
     stop_ns: int | None = None   # log time of the first trip after arming (the relay opens) [ns]
     setup: str = ''
     counts: dict[str, int] = field(default_factory=dict)
@@ -194,6 +198,10 @@ def collect(messages: Iterable[Any], topics: Topics) -> SessionData:
             data.tilt.append((msg.vector.x, msg.vector.y))
         elif t == topics.safety_state:
             _safety_state(data, msg, m.log_time_ns)
+        elif t == topics.heartbeat:
+            stamp = msg.stamp
+            data.heartbeats.setdefault(msg.frame_id, []).append(
+                (m.log_time_ns, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)))
         elif t == topics.vehicle_done:
             if getattr(msg, 'data', False) and data.done_ns is None:
                 data.done_ns = m.log_time_ns
@@ -222,6 +230,8 @@ def _safety_state(data: SessionData, msg: Any, log_ns: int) -> None:
         state = values.get('state')
         if state == 'ARMED':
             data.armed_seen = True
+            if data.armed_ns is None:
+                data.armed_ns = log_ns
         elif state == 'TRIPPED' and data.armed_seen and data.stop_ns is None:
             data.stop_ns = log_ns    # any trip, the session's ordered end included
         if (values.get('trip_cause') == MANUAL_TRIP and data.done_ns is not None
@@ -306,7 +316,8 @@ class Summary:
 
 
 def summarize(data: SessionData, vehicle: VehicleParams | None,
-              tilt_rate_limit: float | None = None, open_loop_errors: bool = False) -> Summary:
+              tilt_rate_limit: float | None = None, open_loop_errors: bool = False,
+              heartbeat_timeout: float | None = None) -> Summary:
     """Compute every figure the session's data allow.
 
     Parameters
@@ -322,6 +333,9 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
     open_loop_errors : bool
         Report the acceleration errors of an open-loop set-up too (``wmds
         compare-setups`` compares all four; ``wmds report`` follows method.md §8).
+    heartbeat_timeout : float > 0 or None
+        The watchdog's ``heartbeat_timeout`` [s], for the margin of each node's
+        longest silence (:func:`_liveness`).
     """
     out = Summary()
     keys = out.keys
@@ -362,6 +376,7 @@ def summarize(data: SessionData, vehicle: VehicleParams | None,
         _accel_errors(data, imu_t, imu, out, t_stop)
     _tilt(data, tilt_rate_limit, out)
     _latency(data, out)
+    _liveness(data, heartbeat_timeout, out)
     if data.trip_cause:
         keys['trip_cause'] = data.trip_cause
         if data.trip_message:
@@ -532,6 +547,64 @@ def _latency(data: SessionData, out: Summary) -> None:
                 "input-to-CAN latency from the can_bridge's moving-window figures on "
                 f'/diagnostics ({len(w)} reports): p50 and p99 are the medians of the '
                 'window values, max the largest window maximum')
+
+
+def heartbeat_silences(beats: Sequence[tuple[int, int]], start_ns: int, end_ns: int
+                       ) -> tuple[int, FloatArray, FloatArray, FloatArray]:
+    """One node's beats and silences between ``start_ns`` and ``end_ns`` (log times).
+
+    ``beats`` are (log time, header stamp) pairs [ns]. Returns the number of beats in
+    the window; the intervals between their consecutive header stamps (as the node
+    sent them) [s]; the received silences [s], the intervals between consecutive log
+    times with the window's start before the first and its end after the last (a node
+    that stopped beating is silent until the end; one that never beat, for the whole
+    window); and the log time [s after the epoch] at which each silence ended.
+
+    The watchdog judges the age of the newest stamp on its own clock, so a received
+    silence plus the delivery lag is what it saw; the log times are the recorder's
+    DDS reception times, a stand-in for the watchdog's.
+    """
+    rows = np.array([b for b in beats if start_ns <= b[0] <= end_ns],
+                    dtype=np.int64).reshape(-1, 2)
+    rows = rows[np.argsort(rows[:, 0], kind='stable')]
+    sent = np.diff(np.sort(rows[:, 1])) * 1e-9
+    edges = np.concatenate(([start_ns], rows[:, 0], [end_ns]))
+    return int(rows.shape[0]), sent, np.diff(edges) * 1e-9, edges[1:] * 1e-9
+
+
+def _liveness(data: SessionData, timeout: float | None, out: Summary) -> None:
+    """Each node's heartbeats while the watchdog was armed (a table of report.md).
+
+    The window runs from the first ARMED state to the first trip after it (or the
+    end of the bag): before arming the nodes are still starting, after the trip
+    nothing depends on them. One row per node: beats, the median and p99 of the
+    sent intervals, the longest received silence, when it ended (s after arming)
+    and, with the watchdog's ``heartbeat_timeout``, the margin left (negative: a
+    silence the watchdog trips on).
+    """
+    if not data.heartbeats or data.armed_ns is None:
+        return
+    start_ns = data.armed_ns
+    end_ns = data.stop_ns if data.stop_ns is not None else max(data.end_ns or 0, start_ns)
+    head = ['node', 'beats', 'sent interval p50 [ms]', 'sent interval p99 [ms]',
+            'longest silence [ms]', 'ended at [s after arming]']
+    if timeout is not None:
+        head.append(f'margin to the {timeout * 1e3:.0f} ms time-out [ms]')
+    rows = [head]
+    for node, beats in sorted(data.heartbeats.items()):
+        count, sent, silences, ended = heartbeat_silences(beats, start_ns, end_ns)
+        i = int(np.argmax(silences))
+        p50, p99 = ((f'{np.median(sent) * 1e3:.1f}', f'{np.percentile(sent, 99) * 1e3:.1f}')
+                    if sent.size else ('-', '-'))
+        row = [node, str(count), p50, p99, f'{silences[i] * 1e3:.1f}',
+               f'{ended[i] - start_ns * 1e-9:.2f}']
+        if timeout is not None:
+            row.append(f'{(timeout - silences[i]) * 1e3:.1f}')
+        rows.append(row)
+    out.tables['Heartbeats while armed'] = rows
+    out.notes.append(f'heartbeats from arming to the first trip after it or the end '
+                     f'({(end_ns - start_ns) * 1e-9:.2f} s); silences on the log times (DDS '
+                     'reception at the recorder)')
 
 
 def counts_table(counts: Mapping[str, int]) -> list[list[str]]:

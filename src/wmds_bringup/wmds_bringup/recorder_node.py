@@ -503,8 +503,12 @@ class Recorder(WmdsNode):
                          str(infos[0].topic_type_hash))
         self._items.put(item)
         self._topics[name] = topic
+        # Made outside the lock, which the taker (whose rounds beat the heartbeat) needs:
+        # a new topic comes with a new participant, and while one joins or leaves the
+        # graph DDS calls can block for a third of a second (README.md, "A participant
+        # joining the graph"). Only the new list of topics needs the lock.
+        topic.subscription = self._create(topic)
         with self._subs_lock:
-            topic.subscription = self._create(topic)
             self._topic_list = tuple(self._topics.values())
         self.get_logger().debug(f'recording {name} ({type_name}, '
                                 f'{"reliable" if request.reliable else "best effort"}, '
@@ -518,13 +522,14 @@ class Recorder(WmdsNode):
         overlap = _OVERLAP_PERIODS * self.params['discovery_period']
         topic.dedupe_until = now + 2.0 * overlap
         topic.request = request
+        replacement = self._create(topic)  # outside the lock, see _subscribe_new
         with self._subs_lock:
             if topic.subscription is not None:
                 topic.retired.append((topic.subscription, now + overlap))
-            topic.subscription = self._create(topic)
+            topic.subscription = replacement
 
     def _create(self, topic: _Topic) -> Subscription:
-        """A serialised subscription on the hidden node (call with the lock held)."""
+        """A serialised subscription on the hidden node, not yet seen by the taker."""
         req = topic.request
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=self.params['qos_depth'],

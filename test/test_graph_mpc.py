@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds, series,
-                                        TEST_TIMEOUT_FACTOR, tolerant_profile)
+from wmds_bringup.graph_testing import (LONG_SESSION_TIMEOUT_FACTOR, read_bag,
+                                        rerun_after_platform_stalls, run_wmds, series,
+                                        tolerant_profile)
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 from wmds_mca.core.mpc import Hall, rectangle_hall
 
@@ -24,9 +25,7 @@ HALL = rectangle_hall(40.0, 40.0)
 
 
 def test_t_junction_with_the_mpc_stays_in_a_40_m_hall(tmp_path: Path) -> None:
-    # functional (the 50 ms are the watchdog's tests' and ``wmds bench``'s): time-outs x4,
-    # as a noisy CI host stalled a recorder heartbeat past x2 without a stall to name
-    profile = tolerant_profile(tmp_path, factor=2.0 * TEST_TIMEOUT_FACTOR)
+    profile = tolerant_profile(tmp_path, factor=LONG_SESSION_TIMEOUT_FACTOR)
     polygon = '[' + ','.join(f'{v:.1f}' for v in HALL) + ']'
 
     def attempt(number: int) -> dict[str, Any]:

@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 import pytest
 from wmds_bringup.graph import LONG_HOST_STALLS
-from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds, series,
+from wmds_bringup.graph_testing import (LONG_SESSION_TIMEOUT_FACTOR, read_bag,
+                                        rerun_after_platform_stalls, run_wmds, series,
                                         TEST_TIMEOUT_FACTOR, tolerant_profile)
 from wmds_common.stall_monitor import AFTERMATH
 from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
@@ -227,11 +228,9 @@ def test_t_junction_shutdown_locks_inverters_and_opens_the_relay_before_the_plan
 def eight_track(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     tmp = tmp_path_factory.mktemp('eight_track')
     fence = '[-150.0,-150.0,150.0,-150.0,150.0,150.0,-150.0,150.0]'
-    # 67 s of track: time-outs x4, as a noisy CI host stalled a recorder heartbeat past
-    # x2 without a stall long enough to name
     yield _session(tmp, '--maneuver', 'eight_track', '--setup', 'dynCLC',
                    '--param', f'watchdog:workspace_polygon:={fence}',
-                   factor=2.0 * TEST_TIMEOUT_FACTOR)
+                   factor=LONG_SESSION_TIMEOUT_FACTOR)
 
 
 def test_eight_track_through_the_whole_graph(eight_track: dict[str, Any]) -> None:

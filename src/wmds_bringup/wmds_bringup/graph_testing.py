@@ -50,11 +50,17 @@ NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'pl
 
 __all__ = ['Session', 'wmds_command', 'run_wmds', 'start_wmds', 'read_bag', 'series',
            'stamp_s', 'rerun_after_platform_stalls', 'tolerant_profile',
-           'SUPERVISION_TIMEOUTS']
+           'SUPERVISION_TIMEOUTS', 'TEST_TIMEOUT_FACTOR', 'LONG_SESSION_TIMEOUT_FACTOR']
 
 #: Time-out factor of the whole-graph tests: 50 ms become 100 ms (issue 14: x2 at
 #: most). Until the graph was made cheap (issue 14) they ran at x10.
 TEST_TIMEOUT_FACTOR = 2.0
+
+#: The same for the longest functional sessions (the MPC's T-junction, the 67 s
+#: 8-track): x4, since a noisy CI host stalled a recorder heartbeat past x2 without a
+#: stall long enough for the stall monitor to name. The 50 ms themselves are proven
+#: by the watchdog's tests and measured by ``wmds bench``.
+LONG_SESSION_TIMEOUT_FACTOR = 2.0 * TEST_TIMEOUT_FACTOR
 
 #: Environment marker of one session's processes (the runner and every node it starts).
 RUN_ID_ENV = 'WMDS_RUN_ID'

@@ -206,7 +206,7 @@ can_bridge:
   ros__parameters:
     sched_priority: 35        # SCHED_FIFO (see /**)
     # BAMOCAR-D3 bridge (src/wmds_drive_can/README.md); ids, scalings in '/**'
-    min_rate: 200.0                # setpoints repeated at least this often [Hz]
+    min_rate: 100.0                # setpoints repeated at least this often (gap timer) [Hz]
     cmd_timeout: 0.05              # wheel_cmd older (from its stamp): zero torque, ERROR [s]
     reply_timeout: 0.05            # inverter silent longer: ERROR [s]
     startup_grace: 1.0             # first reply may take this long (WARN meanwhile) [s]

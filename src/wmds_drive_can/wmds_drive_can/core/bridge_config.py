@@ -33,7 +33,7 @@ DEFAULT_POLL = (Reg.IGBT_TEMPERATURE, Reg.AIR_TEMPERATURE)
 BRIDGE_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('min_rate', 'float',
               'rate at which the last setpoints are repeated when no wheel_cmd comes [Hz]',
-              default=200.0, lower=10.0, upper=1000.0, unit='Hz', read_only=True),
+              default=100.0, lower=10.0, upper=1000.0, unit='Hz', read_only=True),
     ParamSpec('cmd_timeout', 'float',
               'largest age of a wheel_cmd (from its stamp) before torques go to zero [s]',
               default=0.05, lower=0.001, upper=1.0, unit='s', read_only=True, safety=True),

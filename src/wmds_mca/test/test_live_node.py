@@ -202,7 +202,7 @@ def test_a_taken_port_is_refused_at_start_up(graph_env: dict, profile_path: str)
         port = taken.getsockname()[1]
         proc = start_live(f'udp:127.0.0.1:{port}', profile_path, graph_env)
         deadline = time.monotonic() + 30.0
-        while proc.alive and time.monotonic() < deadline:
+        while proc.alive() and time.monotonic() < deadline:
             time.sleep(0.1)
         code = proc.returncode
         if code is None:

@@ -70,28 +70,43 @@ def test_plan_drive_equals_the_step_object(setup: Setup) -> None:
     assert not any(x.flags.friction_limited or x.flags.torque_limited for x in results)
 
 
-def test_plan_drive_runs_the_step_objects_own_distribution(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """One implementation: every sample of a plan is MotionController._distribute.
+@pytest.mark.parametrize('setup', list(Setup))
+@pytest.mark.parametrize('gain', [1.0, 10.0])
+def test_plan_drive_equals_the_step_objects_distribution_bit_for_bit(setup: Setup,
+                                                                      gain: float) -> None:
+    """One implementation: the plan runs the step's stages on arrays, the same numbers.
 
-    The plan was a vectorised copy of the pipeline; now the controller's stage after
-    its desired state and PI is the one code path of both (called once per sample,
-    with the measured state as the desired one and the reference as the demand).
+    Each sample of the plan equals MotionController._distribute (the step after its
+    desired state and PI) given the same demand, state and limits, exactly; gain 10
+    (20 m/s², lower friction and torque limits) drives the wheel-lift, friction,
+    torque and steer-rate limits.
     """
-    calls: list[tuple[float, ...]] = []
-    real = MotionController._distribute
-
-    def spy(self: MotionController, demand: list[float], *args: object) -> object:
-        calls.append(tuple(demand))
-        return real(self, demand, *args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(MotionController, '_distribute', spy)
     dt = 0.01
-    ref = reference_series(300, dt)
+    ref = reference_series(1200, dt) * gain
     vel, rates, _ = ideal_drive(ref, dt)
-    plan = plan_drive(ref, vel, rates, dt, PROTOTYPE, MotionControlConfig(setup=Setup.DYN_OLC))
-    assert len(calls) == 300 and plan.steer_angle.shape == (300, 3)
-    np.testing.assert_array_equal(np.array(calls), ref)
+    cfg = MotionControlConfig(setup=setup)
+    vehicle = PROTOTYPE if gain == 1.0 else dataclasses.replace(PROTOTYPE, mu_max=0.6,
+                                                                wheel_torque_max=300.0)
+    plan = plan_drive(ref, vel, rates, dt, vehicle, cfg, initial_steer=(0.3, -0.2, 1.0))
+    mc = MotionController(vehicle, cfg, initial_steer=(0.3, -0.2, 1.0))
+    srm = cfg.steer_rate_max
+    rows = [mc._distribute(ref[k].tolist(), ref[k].tolist(), float(vel[k, 0]),
+                           float(vel[k, 1]), float(rates[k]), dt if k else 0.0,
+                           srm * (dt if k else cfg.max_step), srm)
+            for k in range(len(ref))]
+    for name, field in (('steer_angle', 'steer'), ('steer_rate', 'rate'),
+                        ('wheel_torque', 'torque'), ('wheel_speed', 'speed'),
+                        ('wheel_load', 'loads'), ('friction', 'friction'),
+                        ('slip_angle', 'slip'), ('wheel_force', 'forces'),
+                        ('hub_velocity', 'hub'), ('demand_scale', 'scale'),
+                        ('wheel_lift', 'lift'), ('friction_limited', 'over'),
+                        ('torque_limited', 'torque_limited'),
+                        ('steer_rate_limited', 'limited')):
+        stepped = np.array([getattr(d, field) for d in rows])
+        np.testing.assert_array_equal(getattr(plan, name), stepped, err_msg=name)
+    if gain > 1.0:
+        assert plan.friction_limited.any() and plan.torque_limited.any()
+        assert plan.wheel_lift.any() and plan.steer_rate_limited.any()
 
 
 def test_four_setups_agree_when_slip_and_error_are_zero() -> None:

@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from wmds_common.core.vehicle import GRAVITY, VehicleParams
 
+from .numeric import ops
+
 __all__ = ['Geometry', 'Allocation', 'wheel_loads', 'translational_forces', 'yaw_forces',
            'wheel_forces', 'friction_demand', 'allocate', 'allocate_one', 'loads_one',
            'forces_one', 'OneAllocation']
@@ -198,15 +200,23 @@ class Allocation:
     friction_demand_max: FloatArray
 
 
-def loads_one(ax: float, ay: float, geometry: Geometry) -> list[float]:
-    """:func:`wheel_loads` of one demand, in scalar arithmetic [N]."""
+def loads_one(ax: Any, ay: Any, geometry: Geometry) -> list[Any]:
+    """:func:`wheel_loads` of one demand (floats), or of N (arrays of one shape) [N].
+
+    One entry per wheel; the step calls it with floats, :func:`.control.plan_drive`
+    with arrays (:mod:`.numeric`).
+    """
     ws, lg = geometry.weight_share, geometry.load_gain
     return [ws - lg * (ax * px + ay * py) for px, py in geometry.points]
 
 
-def forces_one(ax: float, ay: float, yaw: float, loads: list[float], geometry: Geometry
-               ) -> tuple[list[tuple[float, float]], list[float]]:
-    """:func:`wheel_forces` and :func:`friction_demand` of one demand, scalar [N], [-]."""
+def forces_one(ax: Any, ay: Any, yaw: Any, loads: list[Any], geometry: Geometry
+               ) -> tuple[list[tuple[Any, Any]], list[Any]]:
+    """:func:`wheel_forces` and :func:`friction_demand` of one demand or of N [N], [-].
+
+    Floats or arrays of one shape, as :func:`loads_one`; μ is inf where a wheel lifts.
+    """
+    m = ops(ax, ay, yaw)
     f_yaw = geometry.yaw_force_gain * yaw
     gx, gy = ax / GRAVITY, ay / GRAVITY
     forces = []
@@ -215,30 +225,34 @@ def forces_one(ax: float, ay: float, yaw: float, loads: list[float], geometry: G
         fx = fz * gx + f_yaw * tx
         fy = fz * gy + f_yaw * ty
         forces.append((fx, fy))
-        mu.append(math.hypot(fx, fy) / fz if fz > 0.0 else math.inf)
+        mu.append(m.divide(m.hypot(fx, fy), fz, fz > 0.0, math.inf))
     return forces, mu
 
 
-def _max_friction_one(scale: float, ax: float, ay: float, yaw: float, geometry: Geometry
-                      ) -> float:
+def _max_friction_one(scale: Any, ax: Any, ay: Any, yaw: Any, geometry: Geometry) -> Any:
     """Highest friction demand of the demand scaled by ``scale`` [-]."""
     sx, sy = ax * scale, ay * scale
-    return max(forces_one(sx, sy, yaw * scale, loads_one(sx, sy, geometry), geometry)[1])
+    mu = forces_one(sx, sy, yaw * scale, loads_one(sx, sy, geometry), geometry)[1]
+    m = ops(*mu)
+    return m.maximum(m.maximum(mu[0], mu[1]), mu[2])
 
 
 @dataclass(frozen=True, slots=True)
 class OneAllocation:
-    """:func:`allocate_one`: the limits of one demand (the fields of :class:`Allocation`)."""
+    """:func:`allocate_one`: the limits of one demand (the fields of :class:`Allocation`).
 
-    wheel_lift: bool
-    friction_limited: bool
-    scale: float
-    min_load_demand: float
-    friction_demand_max: float
-    demand: tuple[float, float, float]
+    Floats for one demand, arrays of the demands' shape for N.
+    """
+
+    wheel_lift: Any
+    friction_limited: Any
+    scale: Any
+    min_load_demand: Any
+    friction_demand_max: Any
+    demand: tuple[Any, Any, Any]
 
 
-def allocate_one(ax: float, ay: float, yaw: float, geometry: Geometry, mu_max: float,
+def allocate_one(ax: Any, ay: Any, yaw: Any, geometry: Geometry, mu_max: float,
                  min_load_fraction: float = 0.05, iterations: int = 60) -> OneAllocation:
     """The allocation's limits for one demand: the one implementation (:func:`allocate`).
 
@@ -249,47 +263,56 @@ def allocate_one(ax: float, ay: float, yaw: float, geometry: Geometry, mu_max: f
        wheel's demand is <= ``mu_max`` (``iterations`` bisection steps, the side that
        keeps the demand inside the limit).
 
-    Scalar arithmetic (the motion control's step calls it every cycle). The
-    friction demand reported is the unscaled demand's largest (inf where a wheel
-    lifts is left to the caller: ``friction_demand_max`` is the finite value).
+    The demand is three floats (the motion control's step, every cycle) or three
+    arrays of one shape (a whole drive, :func:`.control.plan_drive`; each element
+    gives the float result bit for bit, :mod:`.numeric`). The friction demand
+    reported is the unscaled demand's largest.
     """
+    m = ops(ax, ay, yaw)
     loads = loads_one(ax, ay, geometry)
-    min_load = min(loads)
+    min_load = m.minimum(m.minimum(loads[0], loads[1]), loads[2])
     lift = min_load <= 0.0
     scale = 1.0
-    if lift:
+    if m.any(lift):
         target = geometry.weight_share * (1.0 - min_load_fraction)
         s_min = math.inf
         for px, py in geometry.points:
             c = geometry.load_gain * (ax * px + ay * py)
-            if c > 0.0:
-                s_min = min(s_min, target / c)
-        scale = s_min
-    mu_demand = max(forces_one(ax, ay, yaw, loads, geometry)[1])
-    over = lift or mu_demand > mu_max
-    if over:
-        need = _max_friction_one(scale, ax, ay, yaw, geometry) > mu_max
-        if need:
-            lo, hi = 0.0, scale
-            for _ in range(iterations):
-                mid = 0.5 * (lo + hi)
-                if _max_friction_one(mid, ax, ay, yaw, geometry) <= mu_max:
-                    lo = mid
-                else:
-                    hi = mid
-            scale = lo
-        over = lift or need
+            s_min = m.minimum(s_min, m.divide(target, c, c > 0.0, math.inf))
+        scale = m.where(lift, s_min, 1.0)
+    mu = forces_one(ax, ay, yaw, loads, geometry)[1]
+    mu_demand = m.maximum(m.maximum(mu[0], mu[1]), mu[2])
+    over = lift | (mu_demand > mu_max)
+    if m.any(over):
+        need = over & (_max_friction_one(scale, ax, ay, yaw, geometry) > mu_max)
+        if m.any(need):
+            scale = m.on_rows(need, lambda *a: _bisect_friction(*a, geometry, mu_max, iterations),
+                            scale, scale, ax, ay, yaw)
+        over = lift | need
     return OneAllocation(lift, over, scale, min_load, mu_demand,
                          (ax * scale, ay * scale, yaw * scale))
+
+
+def _bisect_friction(hi: Any, ax: Any, ay: Any, yaw: Any, geometry: Geometry, mu_max: float,
+                     iterations: int) -> Any:
+    """Largest factor in [0, ``hi``] that keeps every friction demand <= ``mu_max`` [-]."""
+    m = ops(hi, ax, ay, yaw)
+    lo = 0.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        inside = _max_friction_one(mid, ax, ay, yaw, geometry) <= mu_max
+        lo = m.where(inside, mid, lo)
+        hi = m.where(inside, hi, mid)
+    return lo
 
 
 def allocate(accel: ArrayLike, yaw_accel: ArrayLike, geometry: Geometry, mu_max: float,
              min_load_fraction: float = 0.05, iterations: int = 60) -> Allocation:
     """Distribute the demand over the wheels within the wheel-lift and friction limits.
 
-    :func:`allocate_one` for every demand (the one implementation of the limits; the
-    motion control's step calls it directly), with the loads, forces and friction of
-    each limited demand.
+    :func:`allocate_one` on the demands' arrays (the one implementation of the limits;
+    the motion control's step calls it with floats), with the loads, forces and
+    friction of each limited demand.
 
     Parameters
     ----------
@@ -320,25 +343,18 @@ def allocate(accel: ArrayLike, yaw_accel: ArrayLike, geometry: Geometry, mu_max:
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(yaw))):
         raise ValueError('motion demand is not finite (NaN or inf in a_x, a_y or yaw_accel)')
     shape = yaw.shape
-    rows = []
-    for ax, ay, q in zip(a.reshape(-1, 2)[:, 0].tolist(), a.reshape(-1, 2)[:, 1].tolist(),
-                         yaw.reshape(-1).tolist(), strict=True):
-        one = allocate_one(ax, ay, q, geometry, mu_max, min_load_fraction, iterations)
-        sx, sy, sq = one.demand
+    ax, ay = np.broadcast_to(a[..., 0], shape), np.broadcast_to(a[..., 1], shape)
+    with np.errstate(all='ignore'):
+        one = allocate_one(ax, ay, yaw, geometry, mu_max, min_load_fraction, iterations)
+        sx, sy, sq = (np.broadcast_to(x, shape) for x in one.demand)
         loads = loads_one(sx, sy, geometry)
         forces, mu = forces_one(sx, sy, sq, loads, geometry)
-        rows.append((one, loads, forces, mu))
-
-    def field(get: Any, tail: tuple[int, ...] = (), dtype: type = np.float64) -> NDArray[Any]:
-        return np.array([get(r) for r in rows], dtype=dtype).reshape(shape + tail)
-
-    lift = field(lambda r: r[0].wheel_lift, dtype=bool)
-    return Allocation(accel=field(lambda r: r[0].demand[:2], (2,)),
-                      yaw_accel=field(lambda r: r[0].demand[2]),
-                      scale=field(lambda r: r[0].scale), loads=field(lambda r: r[1], (3,)),
-                      forces=field(lambda r: r[2], (3, 2)),
-                      friction=field(lambda r: r[3], (3,)), wheel_lift=lift,
-                      friction_limited=field(lambda r: r[0].friction_limited, dtype=bool),
-                      min_load_demand=field(lambda r: r[0].min_load_demand),
-                      friction_demand_max=np.where(
-                          lift, np.inf, field(lambda r: r[0].friction_demand_max)))
+    lift = np.broadcast_to(one.wheel_lift, shape)
+    return Allocation(accel=np.stack([sx, sy], axis=-1), yaw_accel=np.array(sq),
+                      scale=np.array(np.broadcast_to(one.scale, shape), dtype=np.float64),
+                      loads=np.stack(loads, axis=-1),
+                      forces=np.stack([np.stack(f, axis=-1) for f in forces], axis=-2),
+                      friction=np.stack(mu, axis=-1), wheel_lift=np.array(lift),
+                      friction_limited=np.array(np.broadcast_to(one.friction_limited, shape)),
+                      min_load_demand=np.array(np.broadcast_to(one.min_load_demand, shape)),
+                      friction_demand_max=np.where(lift, np.inf, one.friction_demand_max))

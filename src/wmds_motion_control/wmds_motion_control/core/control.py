@@ -46,7 +46,8 @@ from wmds_common.core.vehicle import VehicleParams
 
 from .allocation import allocate_one, forces_one, Geometry, loads_one
 from .config import MotionControlConfig, Setup
-from .steering import steer_step, steer_target
+from .numeric import ops
+from .steering import steer_series, steer_step, steer_target
 
 __all__ = ['Level', 'LimitFlags', 'LimitMessage', 'MeasuredState', 'MotionResult',
            'MotionController', 'YawAccelEstimator', 'DrivePlan', 'plan_drive',
@@ -370,6 +371,7 @@ class MotionController:
         self._ki = tuple(float(x) for x in config.ki)
         self._kp = tuple(float(x) for x in config.kp)
         self._ilim = tuple(float(x) for x in config.integrator_limit)
+        self._target_constants = _target_constants(config)
         if not config.setup.closed_loop:
             self.reset_integrators()
 
@@ -477,29 +479,26 @@ class MotionController:
         g = self.geometry
         one = allocate_one(demand[0], demand[1], demand[2], g, self.vehicle.mu_max,
                            self.config.min_wheel_load_fraction)
-        lift, over, scale = one.wheel_lift, one.friction_limited, one.scale
-        min_load, mu_demand, scaled = one.min_load_demand, one.friction_demand_max, one.demand
-        sx, sy, sq = scaled
+        sx, sy, sq = scaled = one.demand
         loads = loads_one(sx, sy, g)
         forces, friction = forces_one(sx, sy, sq, loads, g)
         a0, a1 = ref[0] + rd * vd1, ref[1] - rd * vd0  # hub_accelerations, common part
-        r2 = ref[2]
-        wheels = [self._wheel_task(i, forces[i], vd0, vd1, rd, a0, a1, r2, dt, max_change,
+        wheels = [self._wheel_task(i, forces[i], vd0, vd1, rd, a0, a1, ref[2], dt, max_change,
                                    rate_bound) for i in range(3)]
-        (steer, rate, torque, speed, slip, moving, travel, rolling, limited, wanted,
-         hub) = (list(column) for column in zip(*wheels, strict=True))
-        torque_max = self.vehicle.wheel_torque_max
-        torque_demand = max(abs(x) for x in torque)
-        torque_limited = torque_demand > torque_max
-        if torque_limited:
-            factor = torque_max / torque_demand
-            torque = [x * factor for x in torque]
+        steer = [w[0] for w in wheels]
+        torque, torque_demand, torque_limited = _torque_limit(
+            [w[2] for w in wheels], self.vehicle.wheel_torque_max)
+        slip = [w[4] for w in wheels]
         self._steer = steer
         self._alpha = slip
-        self._rolling = rolling
-        return _Distribution(lift, over, scale, min_load, mu_demand, scaled, loads, forces,
-                             friction, steer, rate, torque, speed, slip, moving, travel,
-                             limited, wanted, hub, torque_demand, torque_limited)
+        self._rolling = [w[7] for w in wheels]
+        return _Distribution(one.wheel_lift, one.friction_limited, one.scale,
+                             one.min_load_demand, one.friction_demand_max, scaled, loads,
+                             forces, friction, steer, [w[1] for w in wheels], torque,
+                             [w[3] for w in wheels], slip, [w[5] for w in wheels],
+                             [w[6] for w in wheels], [w[8] for w in wheels],
+                             [w[9] for w in wheels], [w[10] for w in wheels], torque_demand,
+                             torque_limited)
 
     def _desired_state(self, t: float, r0: float, r1: float, r2: float, state: MeasuredState
                        ) -> tuple[float, float, float, float]:
@@ -582,10 +581,7 @@ class MotionController:
             [rad], rolling, steer rate limited, the steer step wanted [rad], hub
             velocity [m/s]).
         """
-        cfg = self.config
-        c_alpha = cfg.cornering_stiffness if cfg.setup.dynamic else None
-        v0, blend, f0 = cfg.standstill_speed, cfg.standstill_blend, cfg.standstill_force
-        r_w = self.vehicle.wheel_radius
+        c_alpha, v0, f0, blend = self._target_constants
         px, py = self._pos[i]
         hx, hy = vd0 - rd * py, vd1 + rd * px
         fx, fy = force
@@ -594,24 +590,86 @@ class MotionController:
         rolling = w_t >= 1.0
         p = self._steer[i]
         new, limited, step = steer_step(p, travel + alpha, rho, w_t, w_f, max_change)
-        wanted = abs(step)
-        # Steer rate: travel_direction_rate + Δα/dt, or the limited step's rate.
-        qx = a0 - r2 * py
-        qy = a1 + r2 * px
-        speed2 = hx ** 2 + hy ** 2
-        if rolling and speed2 > 0.0:
-            rt = (hx * qy - hy * qx) / speed2
-        else:
-            rt = 0.0
-        if dt > 0.0:
-            if rolling and self._rolling[i]:
-                rt = rt + (alpha - self._alpha[i]) / dt
-            if limited:
-                rt = (new - p) / dt
-        rt = min(max(rt, -srm), srm)
-        c, s = math.cos(new), math.sin(new)
-        return (new, rt, r_w * (fx * c + fy * s), (hx * c + hy * s) / r_w, alpha, moving,
-                travel, rolling, limited, wanted, (hx, hy))
+        rate, torque, speed = _feed_forward(
+            (px, py), (hx, hy), force, (a0, a1, r2), new, p, limited, alpha,
+            self._alpha[i], rolling, self._rolling[i], dt, srm, self.vehicle.wheel_radius)
+        return (new, rate, torque, speed, alpha, moving, travel, rolling, limited, abs(step),
+                (hx, hy))
+
+
+def _feed_forward(point: tuple[float, float], hub: tuple[Any, Any], force: tuple[Any, Any],
+                  accel: tuple[Any, Any, Any], new: Any, previous: Any, limited: Any,
+                  alpha: Any, previous_alpha: Any, rolling: Any, previous_rolling: Any,
+                  dt: Any, rate_bound: Any, wheel_radius: float) -> tuple[Any, Any, Any]:
+    """Steer-rate feed-forward, torque and wheel speed of one wheel (module notes).
+
+    Floats (the step) or arrays of one shape (:func:`plan_drive`), element by element
+    the same (:mod:`.numeric`).
+
+    Parameters
+    ----------
+    point : (float, float)
+        The wheel's contact point p_i in `DS` [m].
+    hub : (hx, hy)
+        Hub velocity in `DS` [m/s].
+    force : (fx, fy)
+        Force demand in `DS` [N].
+    accel : (a0, a1, ψ̈)
+        The hubs' common acceleration a − ψ̇ × v [m/s²] and the yaw demand [rad/s²].
+    new, previous : float or ndarray
+        The steer command and the one before [rad].
+    limited : bool or ndarray
+        The rate limit cut the step.
+    alpha, previous_alpha : float or ndarray
+        Slip angle now and at the previous step [rad].
+    rolling, previous_rolling : bool or ndarray
+        w_v = 1 now and at the previous step.
+    dt : float or ndarray
+        Time since the previous step [s] (0: the first, no rate from differences).
+    rate_bound : float or ndarray
+        Bound of the steer rate [rad/s].
+    wheel_radius : float
+        r_w [m].
+
+    Returns
+    -------
+    tuple
+        (steer rate [rad/s], torque before the torque limit [N m], wheel speed [rad/s]).
+    """
+    px, py = point
+    hx, hy = hub
+    fx, fy = force
+    a0, a1, r2 = accel
+    m = ops(hx, hy, new, dt)
+    where = m.where
+    # Steer rate: travel_direction_rate + Δα/dt, or the limited step's rate.
+    qx = a0 - r2 * py
+    qy = a1 + r2 * px
+    speed2 = hx * hx + hy * hy   # a product rounds once; a float ** 2 goes through pow()
+    rt = m.divide(hx * qy - hy * qx, speed2, rolling & (speed2 > 0.0), 0.0)
+    positive = dt > 0.0
+    step_dt = where(positive, dt, 1.0)
+    rt = where(positive & rolling & previous_rolling, rt + (alpha - previous_alpha) / step_dt,
+               rt)
+    rt = where(positive & limited, (new - previous) / step_dt, rt)
+    rt = m.minimum(m.maximum(rt, -rate_bound), rate_bound)
+    c, s = m.cos(new), m.sin(new)
+    return rt, wheel_radius * (fx * c + fy * s), (hx * c + hy * s) / wheel_radius
+
+
+def _torque_limit(torque: list[Any], torque_max: float) -> tuple[list[Any], Any, Any]:
+    """Scale the three torques by one factor to ``torque_max`` where one exceeds it.
+
+    Returns
+    -------
+    tuple
+        (the torques [N m], the largest |T_i| before the limit [N m], limited).
+    """
+    m = ops(*torque)
+    demand = m.maximum(m.maximum(abs(torque[0]), abs(torque[1])), abs(torque[2]))
+    limited = demand > torque_max
+    factor = torque_max / m.where(limited, demand, torque_max)
+    return [m.where(limited, x * factor, x) for x in torque], demand, limited
 
 
 @dataclass(frozen=True, slots=True)
@@ -696,11 +754,66 @@ def plan_drive(reference: ArrayLike, velocity: ArrayLike, yaw_rate: ArrayLike, d
     if not np.all(np.isfinite(ref)):
         raise ValueError('motion demand is not finite (NaN or inf in a_x, a_y or yaw_accel)')
     change, bound = _plan_steer_limits(n, dt, config, max_change)
-    mc = MotionController(vehicle, config, initial_steer)
-    rows = [mc._distribute(demand, demand, vx, vy, rate, dt if k else 0.0, change[k], bound[k])
-            for k, (demand, vx, vy, rate) in enumerate(zip(
-                ref.tolist(), v[:, 0].tolist(), v[:, 1].tolist(), r.tolist(), strict=True))]
-    return _drive_plan(rows, n)
+    with np.errstate(all='ignore'):
+        return _plan(ref, v, r, dt, vehicle, config, initial_steer, change, bound)
+
+
+def _plan(ref: FloatArray, v: FloatArray, r: FloatArray, dt: float, vehicle: VehicleParams,
+          config: MotionControlConfig, initial_steer: ArrayLike, change: list[float],
+          bound: list[float]) -> DrivePlan:
+    """:func:`plan_drive` on checked arrays: the step's stages, each on all samples."""
+    n = ref.shape[0]
+    g = Geometry.from_vehicle(vehicle)
+    ax, ay, q = ref[:, 0], ref[:, 1], ref[:, 2]
+    vx, vy = v[:, 0], v[:, 1]
+    one = allocate_one(ax, ay, q, g, vehicle.mu_max, config.min_wheel_load_fraction)
+    sx, sy, sq = (np.broadcast_to(x, (n,)) for x in one.demand)
+    loads = loads_one(sx, sy, g)
+    forces, friction = forces_one(sx, sy, sq, loads, g)
+    accel = (ax + r * vy, ay - r * vx, q)
+    steps = np.full(n, dt)
+    steps[:1] = 0.0
+    c_alpha, v0, f0, blend = _target_constants(config)
+    wheels = []
+    for i, (px, py) in enumerate(g.points):
+        hub = (vx - r * py, vy + r * px)
+        travel, rho, alpha, w_t, w_f, _ = (
+            np.broadcast_to(x, (n,)) for x in steer_target(*hub, *forces[i], c_alpha, v0, f0,
+                                                          blend))
+        rolling = w_t >= 1.0
+        first = float(np.asarray(initial_steer, dtype=np.float64)[i])
+        angles, cut, _ = steer_series(first, (travel + alpha).tolist(), rho.tolist(),
+                                      w_t.tolist(), w_f.tolist(), change)
+        new, limited = np.array(angles), np.array(cut, dtype=bool)
+        previous = np.concatenate(([first], new[:-1]))
+        rate, torque, speed = _feed_forward(
+            (px, py), hub, forces[i], accel, new, previous, limited, alpha,
+            np.concatenate(([0.0], alpha[:-1])), rolling,
+            np.concatenate(([False], rolling[:-1])), steps, np.asarray(bound),
+            vehicle.wheel_radius)
+        wheels.append((new, rate, torque, speed, alpha, limited, hub))
+    torque, _, torque_limited = _torque_limit([w[2] for w in wheels], vehicle.wheel_torque_max)
+
+    def stack(j: int) -> FloatArray:
+        return np.stack([w[j] for w in wheels], axis=1)
+
+    return DrivePlan(
+        steer_angle=stack(0), steer_rate=stack(1), wheel_torque=np.stack(torque, axis=1),
+        wheel_speed=stack(3), wheel_load=np.stack(loads, axis=1),
+        friction=np.stack(friction, axis=1), slip_angle=stack(4),
+        wheel_force=np.stack([np.stack(f, axis=1) for f in forces], axis=1),
+        hub_velocity=np.stack([np.stack(w[6], axis=1) for w in wheels], axis=1),
+        demand_scale=np.array(np.broadcast_to(one.scale, (n,)), dtype=np.float64),
+        wheel_lift=np.array(np.broadcast_to(one.wheel_lift, (n,)), dtype=bool),
+        friction_limited=np.array(np.broadcast_to(one.friction_limited, (n,)), dtype=bool),
+        torque_limited=np.array(np.broadcast_to(torque_limited, (n,)), dtype=bool),
+        steer_rate_limited=stack(5).astype(bool))
+
+
+def _target_constants(config: MotionControlConfig) -> tuple[float | None, float, float, float]:
+    """c_α (None: kinematic), v_0, F_0 and b of :func:`.steering.steer_target`."""
+    c_alpha = config.cornering_stiffness if config.setup.dynamic else None
+    return c_alpha, config.standstill_speed, config.standstill_force, config.standstill_blend
 
 
 def _plan_steer_limits(n: int, dt: float, config: MotionControlConfig,
@@ -723,19 +836,3 @@ def _plan_steer_limits(n: int, dt: float, config: MotionControlConfig,
     if n and config.max_step > 0:
         bound[0] = change[0] / config.max_step
     return change, bound
-
-
-def _drive_plan(rows: Sequence[_Distribution], n: int) -> DrivePlan:
-    """Stack the steps' distributions into a :class:`DrivePlan`."""
-    def column(name: str, shape: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
-        return np.array([getattr(x, name) for x in rows], dtype=dtype).reshape((n,) + shape)
-
-    return DrivePlan(steer_angle=column('steer', (3,)), steer_rate=column('rate', (3,)),
-                     wheel_torque=column('torque', (3,)), wheel_speed=column('speed', (3,)),
-                     wheel_load=column('loads', (3,)), friction=column('friction', (3,)),
-                     slip_angle=column('slip', (3,)), wheel_force=column('forces', (3, 2)),
-                     hub_velocity=column('hub', (3, 2)), demand_scale=column('scale', ()),
-                     wheel_lift=column('lift', (), bool),
-                     friction_limited=column('over', (), bool),
-                     torque_limited=column('torque_limited', (), bool),
-                     steer_rate_limited=column('limited', (3,), bool))

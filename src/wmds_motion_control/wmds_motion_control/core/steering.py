@@ -33,6 +33,7 @@ Conventions
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 from typing import Any
@@ -41,11 +42,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .allocation import Geometry
+from .numeric import ops
 
 __all__ = ['SteerTargets', 'hub_velocities', 'hub_accelerations', 'travel_direction_rate',
            'wrap_angle', 'wrap_half_turn', 'solve_slip_angle', 'slip_residual',
            'steer_targets', 'SteerSequence', 'steer_sequence', 'solve_slip', 'steer_target',
-           'steer_step', 'SLIP_TOLERANCE', 'TIE_MARGIN']
+           'steer_step', 'steer_series', 'SLIP_TOLERANCE', 'TIE_MARGIN']
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -184,47 +186,52 @@ def solve_slip_angle(force: ArrayLike, phi: ArrayLike, c_alpha: float,
         ph = np.broadcast_to(ph, f.shape)
     if np.any(f < 0.0):
         raise ValueError('slip equation: |F| must be >= 0')
-    out = [solve_slip(x, y, c_alpha, tolerance, max_iterations)
-           for x, y in zip(f.reshape(-1).tolist(), ph.reshape(-1).tolist(), strict=True)]
-    return np.array(out, dtype=np.float64).reshape(f.shape)
+    return np.asarray(solve_slip(f, ph, c_alpha, tolerance, max_iterations),
+                      dtype=np.float64)
 
 
-def solve_slip(f: float, phi: float, c_alpha: float, tolerance: float = SLIP_TOLERANCE,
-               max_iterations: int = 60) -> float:
+def solve_slip(f: Any, phi: Any, c_alpha: float, tolerance: float = SLIP_TOLERANCE,
+               max_iterations: int = 60) -> Any:
     """The slip equation [8] for one wheel: the one solver (:func:`solve_slip_angle`).
 
-    Safeguarded Newton iteration in scalar arithmetic (the motion control's step
-    calls it for every wheel): the bracket [−|F|/c_α, |F|/c_α], the linearised
+    Safeguarded Newton iteration: the bracket [−|F|/c_α, |F|/c_α], the linearised
     root as the start, bisection where a Newton step leaves the bracket; it stops
-    at the residual ``tolerance`` [N].
+    at the residual ``tolerance`` [N]. Floats (the motion control's step, every
+    wheel) or arrays of one shape: each element iterates until its own residual is
+    reached, and gives the float result bit for bit (:mod:`.numeric`).
     """
+    m = ops(f, phi)
+    sin, cos, where = m.sin, m.cos, m.where
     hi = f / c_alpha
     lo = -hi
-    alpha = min(max(f * math.sin(phi) / (c_alpha + f * math.cos(phi)), lo), hi)
-    sin, cos, isfinite = math.sin, math.cos, math.isfinite
+    alpha = m.minimum(m.maximum(f * sin(phi) / (c_alpha + f * cos(phi)), lo), hi)
+    active = True
     for _ in range(max_iterations):
         res = c_alpha * alpha - f * sin(phi - alpha)
-        if abs(res) <= tolerance:
+        active = active & (abs(res) > tolerance)
+        if not m.any(active):
             break
-        if res > 0.0:
-            hi = alpha
-        elif res < 0.0:
-            lo = alpha
+        hi = where(active & (res > 0.0), alpha, hi)
+        lo = where(active & (res < 0.0), alpha, lo)
         new = alpha - res / (c_alpha + f * cos(phi - alpha))
-        alpha = 0.5 * (lo + hi) if (new < lo or new > hi or not isfinite(new)) else new
+        inside = (new >= lo) & (new <= hi)      # False for NaN
+        alpha = where(active, where(inside, new, 0.5 * (lo + hi)), alpha)
     return alpha
 
 
-def steer_target(hx: float, hy: float, fx: float, fy: float, c_alpha: float | None,
+def steer_target(hx: Any, hy: Any, fx: Any, fy: Any, c_alpha: float | None,
                  standstill_speed: float, standstill_force: float, standstill_blend: float
-                 ) -> tuple[float, float, float, float, float, bool]:
+                 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """Target direction and weights of one wheel (module notes): the one implementation.
+
+    Floats (the step) or arrays of one shape (a whole drive, :func:`steer_targets`,
+    :func:`.control.plan_drive`), element by element the same (:mod:`.numeric`).
 
     Parameters
     ----------
-    hx, hy : float
+    hx, hy : float or ndarray
         Hub velocity in `DS` [m/s].
-    fx, fy : float
+    fx, fy : float or ndarray
         Force demand in `DS` [N].
     c_alpha : float or None
         Cornering stiffness [N/rad]; None: kinematic (α = 0).
@@ -236,25 +243,25 @@ def steer_target(hx: float, hy: float, fx: float, fy: float, c_alpha: float | No
     tuple
         (δ_travel [rad], ρ [rad], α [rad], w_v, w_F, moving).
     """
+    m = ops(hx, hy, fx, fy)
     v0, f0, blend = standstill_speed, standstill_force, standstill_blend
-    hub_speed = math.hypot(hx, hy)
-    travel = math.atan2(hy, hx)
-    fmag = math.hypot(fx, fy)
-    rho = math.atan2(fy, fx)
+    hub_speed = m.hypot(hx, hy)
+    travel = m.atan2(hy, hx)
+    fmag = m.hypot(fx, fy)
+    rho = m.atan2(fy, fx)
     moving = hub_speed >= v0
-    if c_alpha is not None and moving:
-        alpha = solve_slip(fmag, (rho - travel + math.pi) % (2.0 * math.pi) - math.pi,
-                           c_alpha)
-    else:
-        alpha = 0.0
+    alpha = 0.0
+    if c_alpha is not None and m.any(moving):
+        alpha = m.on_rows(moving, lambda f, phi: solve_slip(f, phi, c_alpha), 0.0, fmag,
+                        (rho - travel + math.pi) % (2.0 * math.pi) - math.pi)
     if blend > 0.0:
-        w_t = min(max((hub_speed - v0) / blend, 0.0), 1.0)
+        w_t = m.minimum(m.maximum((hub_speed - v0) / blend, 0.0), 1.0)
     else:
-        w_t = 1.0 if moving else 0.0
+        w_t = m.where(moving, 1.0, 0.0)
     if f0 > 0.0:
-        w_f = min(max(fmag / f0, 0.0), 1.0)
+        w_f = m.minimum(m.maximum(fmag / f0, 0.0), 1.0)
     else:
-        w_f = 1.0 if fmag > 0.0 else 0.0
+        w_f = m.where(fmag > 0.0, 1.0, 0.0)
     return travel, rho, alpha, w_t, w_f, moving
 
 
@@ -354,18 +361,14 @@ def steer_targets(hub_velocity: ArrayLike, forces: ArrayLike, c_alpha: float | N
     v = np.asarray(hub_velocity, dtype=np.float64)
     f = np.asarray(forces, dtype=np.float64)
     shape = v.shape[:-1]
-    rows = [steer_target(hx, hy, fx, fy, c_alpha, standstill_speed, standstill_force,
-                         standstill_blend)
-            for (hx, hy), (fx, fy) in zip(v.reshape(-1, 2).tolist(), f.reshape(-1, 2).tolist(),
-                                          strict=True)]
-
-    def column(j: int, dtype: type = np.float64) -> NDArray[Any]:
-        return np.array([r[j] for r in rows], dtype=dtype).reshape(shape)
-
-    travel, rho, alpha, w_v = column(0), column(1), column(2), column(3)
+    travel, rho, alpha, w_v, w_f, moving = steer_target(
+        v[..., 0], v[..., 1], f[..., 0], f[..., 1], c_alpha, standstill_speed,
+        standstill_force, standstill_blend)
+    alpha = np.broadcast_to(alpha, shape)
     return SteerTargets(rolling_angle=travel + alpha, force_angle=rho, travel=travel,
-                        slip_angle=alpha, travel_weight=w_v, force_weight=column(4),
-                        moving=column(5, bool), rolling=w_v >= 1.0)
+                        slip_angle=alpha, travel_weight=w_v,
+                        force_weight=np.broadcast_to(w_f, shape),
+                        moving=np.broadcast_to(moving, shape), rolling=w_v >= 1.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -393,23 +396,45 @@ def _half_turn(x: float) -> float:
     return w + math.pi if w <= -0.5 * math.pi + TIE_MARGIN else w
 
 
+def steer_series(initial: float, roll: Sequence[float], rho: Sequence[float],
+                 w_t: Sequence[float], w_f: Sequence[float], change: Sequence[float]
+                 ) -> tuple[list[float], list[bool], list[float]]:
+    """One wheel's steer commands over N steps: :func:`steer_step` in sequence.
+
+    Parameters
+    ----------
+    initial : float
+        The angle before the first step [rad].
+    roll, rho, w_t, w_f, change : sequence of N float
+        The arguments of :func:`steer_step` at each step (``change``: max_change).
+
+    Returns
+    -------
+    (list, list, list)
+        Angles [rad], whether the rate limit cut the step, |step wanted| [rad].
+    """
+    p = initial
+    angles, limited, wanted = [], [], []
+    for k in range(len(roll)):
+        p, cut, step = steer_step(p, roll[k], rho[k], w_t[k], w_f[k], change[k])
+        angles.append(p)
+        limited.append(cut)
+        wanted.append(step)
+    return angles, limited, wanted
+
+
 def _sequence_loop(targets: SteerTargets, lo: int, hi: int, prev: list[float],
                    limit: FloatArray, out: FloatArray, limited: BoolArray, wanted: FloatArray
                    ) -> list[float]:
     """Rows lo..hi of :func:`steer_sequence`, step by step; returns the last angles."""
-    rl = np.asarray(targets.rolling_angle)[lo:hi].tolist()
-    fa = np.asarray(targets.force_angle)[lo:hi].tolist()
-    wv = np.asarray(targets.travel_weight)[lo:hi].tolist()
-    wf = np.asarray(targets.force_weight)[lo:hi].tolist()
     lim = limit[lo:hi].tolist()
-    for j in range(hi - lo):
-        k = lo + j
-        mk = lim[j]
-        rk, fk, vk, gk = rl[j], fa[j], wv[j], wf[j]
-        for i in range(3):
-            p = prev[i]
-            prev[i], limited[k, i], wanted[k, i] = steer_step(p, rk[i], fk[i], vk[i], gk[i], mk)
-        out[k] = prev
+    columns = [np.asarray(x)[lo:hi].T.tolist() for x in (
+        targets.rolling_angle, targets.force_angle, targets.travel_weight,
+        targets.force_weight)]
+    for i in range(3):
+        angles, cut, step = steer_series(prev[i], *(c[i] for c in columns), lim)
+        out[lo:hi, i], limited[lo:hi, i], wanted[lo:hi, i] = angles, cut, step
+        prev[i] = angles[-1]
     return prev
 
 

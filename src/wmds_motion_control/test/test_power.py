@@ -47,8 +47,11 @@ def test_series_and_meter_agree() -> None:
     angle = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
     series = power_series(torque, speed, angle, dt, 2.1)
     meter = PowerMeter(2.1)
-    p_in = [meter.step(torque[k], speed[k], angle[k], dt) for k in range(n)]
-    np.testing.assert_allclose(p_in, series.battery, rtol=1e-9, atol=1e-6)
+    rows = [meter.sample(torque[k], speed[k], angle[k], dt) for k in range(n)]
+    # One implementation of the powers: the series equals the meter bit for bit.
+    for j, name in enumerate(('traction', 'steer', 'total', 'battery')):
+        np.testing.assert_array_equal(np.array([r[j] for r in rows]), getattr(series, name),
+                                      err_msg=name)
     assert meter.energy == pytest.approx(series.energy, rel=1e-9)
     assert series.mean_input_power == pytest.approx(series.energy / (n * dt))
     np.testing.assert_allclose(series.traction, traction_power(torque, speed))

@@ -4,7 +4,8 @@
   MCA's reference (a_x, a_y, ψ̈ in `DS`) and the measured state, and returns a
   :class:`MotionResult` (steer angles, steer-rate and wheel-speed feed-forward,
   wheel torques, loads, friction demand, slip angles, limit flags).
-- :func:`plan_drive`: the same computation for a whole drive at once (vectorised),
+- :func:`plan_drive`: the same computation for a whole drive at once (the same
+  functions on arrays),
   for the offline requirement analysis, where the base follows its demand exactly
   (desired state = measured state, no acceleration error).
 - :func:`limit_messages`: the diagnostic sentence for every active limit.
@@ -317,9 +318,10 @@ def _rotate(x: float, y: float, angle: float) -> tuple[float, float]:
 class MotionController:
     """The step object of the motion control (method.md §3); see the module notes.
 
-    The step is written in scalar Python (three wheels, no numpy per operation:
-    ~10x faster than the vectorised functions it equals, which :func:`plan_drive`
-    uses; test_golden.py holds it to the results of the original numpy step).
+    The step calls the stage functions with floats (three wheels, no numpy per
+    operation); :func:`plan_drive` calls the same functions with arrays
+    (:mod:`.numeric`). test_golden.py holds the step to the results of the original
+    numpy step.
 
     Parameters
     ----------

@@ -37,9 +37,13 @@ def _scalar_on_rows(cond: Any, func: Any, base: Any, *args: Any) -> Any:
     return func(*args) if cond else base
 
 
-def _elementwise(func: Any, nin: int) -> Any:
-    ufunc = np.frompyfunc(func, nin, 1)
-    return lambda *x: np.asarray(ufunc(*x), dtype=np.float64)
+def _elementwise(func: Any) -> Any:
+    def apply(*x: Any) -> Any:
+        arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in x))
+        flat = (a.ravel().tolist() for a in arrays)
+        shape = arrays[0].shape
+        return np.fromiter(map(func, *flat), np.float64, arrays[0].size).reshape(shape)
+    return apply
 
 
 def _array_divide(a: Any, b: Any, valid: Any, fallback: float) -> Any:
@@ -67,8 +71,8 @@ SCALAR = SimpleNamespace(hypot=math.hypot, atan2=math.atan2, sin=math.sin, cos=m
                          divide=_scalar_divide, on_rows=_scalar_on_rows)
 
 #: Arrays: numpy, with ``math``'s functions element by element.
-ARRAY = SimpleNamespace(hypot=_elementwise(math.hypot, 2), atan2=_elementwise(math.atan2, 2),
-                        sin=_elementwise(math.sin, 1), cos=_elementwise(math.cos, 1),
+ARRAY = SimpleNamespace(hypot=_elementwise(math.hypot), atan2=_elementwise(math.atan2),
+                        sin=_elementwise(math.sin), cos=_elementwise(math.cos),
                         minimum=np.minimum, maximum=np.maximum, where=np.where,
                         any=lambda c: bool(np.any(c)), divide=_array_divide,
                         on_rows=_array_on_rows)

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .numeric import ops
 
 __all__ = ['traction_power', 'steer_rates', 'steer_power', 'battery_power', 'energy',
            'PowerSeries', 'power_series', 'PowerMeter']
@@ -113,10 +116,11 @@ class PowerSeries:
 def power_series(wheel_torque: ArrayLike, wheel_speed: ArrayLike, steer_angle: ArrayLike,
                  dt: float, steer_inertia: float, efficiency: float = 0.8,
                  power_min: float = -29000.0) -> PowerSeries:
-    """Every figure of [10] for a drive sampled at ``dt``: :class:`PowerMeter` over it.
+    """Every figure of [10] for a drive sampled at ``dt``: :class:`PowerMeter`'s over it.
 
-    One implementation: the meter's step (scalar, the node's) gives every sample;
-    the energy is :func:`energy` of the battery series.
+    One implementation: the meter's powers (``_powers``, the node's on floats) on the
+    whole series' arrays, the steer rates of :func:`steer_rates` (the meter's
+    backward differences); the energy is :func:`energy` of the battery series.
 
     Parameters
     ----------
@@ -131,21 +135,38 @@ def power_series(wheel_torque: ArrayLike, wheel_speed: ArrayLike, steer_angle: A
     efficiency, power_min : float
         η [-] and P_min [W].
     """
-    torque = np.asarray(wheel_torque, dtype=np.float64).reshape(-1, 3).tolist()
-    speed = np.asarray(wheel_speed, dtype=np.float64).reshape(-1, 3).tolist()
-    angle = np.asarray(steer_angle, dtype=np.float64).reshape(-1, 3).tolist()
-    meter = PowerMeter(steer_inertia, efficiency, power_min)
-    sample = meter.sample
-    rows = [sample(torque[k], speed[k], angle[k], dt) for k in range(len(torque))]
-    n = len(rows)
-    tr = np.array([r[0] for r in rows], dtype=np.float64).reshape(n, 3)
-    st = np.array([r[1] for r in rows], dtype=np.float64).reshape(n, 3)
-    total = np.array([r[2] for r in rows], dtype=np.float64)
-    p_in = np.array([r[3] for r in rows], dtype=np.float64)
+    torque = np.asarray(wheel_torque, dtype=np.float64).reshape(-1, 3).T
+    speed = np.asarray(wheel_speed, dtype=np.float64).reshape(-1, 3).T
+    angle = np.asarray(steer_angle, dtype=np.float64).reshape(-1, 3).T
+    n = angle.shape[1]
+    if dt > 0.0 and n:
+        rate, accel = (x.T for x in steer_rates(angle.T, dt))
+    else:
+        rate = accel = np.zeros((3, n))   # the meter's rule for dt <= 0
+    traction, steer, total, p_in = _powers(list(torque), list(speed), list(rate), list(accel),
+                                           steer_inertia, efficiency, power_min)
     e = energy(p_in, dt)
     span = dt * n
-    return PowerSeries(traction=tr, steer=st, total=total, battery=p_in, energy=e,
+    return PowerSeries(traction=np.stack(traction, axis=1), steer=np.stack(steer, axis=1),
+                       total=total, battery=p_in, energy=e,
                        mean_input_power=e / span if span > 0 else 0.0)
+
+
+def _powers(torque: list[Any], speed: list[Any], rate: list[Any], accel: list[Any],
+            inertia: float, efficiency: float, power_min: float
+            ) -> tuple[list[Any], list[Any], Any, Any]:
+    """Traction, steer, total and battery power of one sample or of N, per wheel lists.
+
+    Floats (:meth:`PowerMeter.sample`) or arrays of one shape (:func:`power_series`),
+    element by element the same (:mod:`.numeric`): :func:`traction_power`,
+    :func:`steer_power`, their sum and :func:`battery_power` [W].
+    """
+    m = ops(torque[0], rate[0])
+    traction = [torque[i] * speed[i] for i in range(3)]
+    steer = [rate[i] * accel[i] * inertia for i in range(3)]
+    p = (traction[0] + traction[1] + traction[2]) + (steer[0] + steer[1] + steer[2])
+    return traction, steer, p, m.where(p > 0.0, p / efficiency,
+                                       m.maximum(p * efficiency, power_min))
 
 
 class PowerMeter:
@@ -155,7 +176,7 @@ class PowerMeter:
     angles, zero at the first sample (:func:`steer_rates`); the powers those of
     :func:`traction_power`, :func:`steer_power` and :func:`battery_power`, in scalar
     arithmetic (three wheels; the node calls it every cycle). :func:`power_series`
-    runs it over a whole drive.
+    runs the same powers on a whole drive's arrays (the same numbers, tested).
 
     Parameters
     ----------
@@ -214,18 +235,10 @@ class PowerMeter:
             acc = [0.0, 0.0, 0.0]
         self._angle = angle
         self._rate = rate
-        inertia = self.steer_inertia
-        t0, t1, t2 = (float(x) for x in wheel_torque)
-        w0, w1, w2 = (float(x) for x in wheel_speed)
-        traction = (t0 * w0, t1 * w1, t2 * w2)
-        steer = (rate[0] * acc[0] * inertia, rate[1] * acc[1] * inertia,
-                 rate[2] * acc[2] * inertia)
-        p = (traction[0] + traction[1] + traction[2]) + (steer[0] + steer[1] + steer[2])
-        if p > 0.0:
-            self.battery = p / self.efficiency
-        else:
-            self.battery = max(p * self.efficiency, self.power_min)
+        traction, steer, p, self.battery = _powers(
+            [float(x) for x in wheel_torque], [float(x) for x in wheel_speed], rate, acc,
+            self.steer_inertia, self.efficiency, self.power_min)
         if dt > 0.0:
             self.energy += self.battery * dt
             self.duration += dt
-        return traction, steer, p, self.battery
+        return tuple(traction), tuple(steer), p, self.battery

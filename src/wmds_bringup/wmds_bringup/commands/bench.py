@@ -273,20 +273,18 @@ def _stop_processes(procs: list[Any]) -> None:
             p.kill()
 
 
-def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
-                 tmp: Path, joins: int = 0) -> dict[str, Any]:
-    """One graph run at ``rate`` [Hz] (no floor beside it); return the figures."""
-    from wmds_common.core.profiles import load_profile
-    from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
+def _bench_session(rate: float, duration: float, profile: Any, tmp: Path
+                   ) -> tuple[Any, Any]:
+    """The bench's session at ``rate`` [Hz]: (SessionOptions, SessionPlan).
+
+    The urban drive on dynCLC, recorded to ``tmp``, the bridge's latency
+    percentiles over the whole measuring window.
+    """
+    from wmds_common.testing import unique_can_channel
 
     from ..core.session import ParamOverride, plan_session, SessionOptions
-    from ..graph import GraphRunner
     from .run import lp_tuning_for, RECORDER_PATH_PARAM, WATCHDOG_EXPECTED_PARAM
 
-    domain = unique_domain_id()
-    env = graph_env(domain)
-    profile = load_profile(profile_name)
-    # The bridge's latency percentiles over the whole measuring window.
     window = str(int(min(max(rate * duration, 10), 1_000_000)))
     options = SessionOptions(maneuver='urban', setup='dynCLC', rate=rate,
                              can_channel=unique_can_channel(),
@@ -296,14 +294,91 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
                         lp_tuning=lp_tuning_for('urban', 1.0),
                         recorder_path_param=RECORDER_PATH_PARAM,
                         expected_nodes_param=WATCHDOG_EXPECTED_PARAM)
-    shared = profile.for_node('can_bridge')
-    torque_id = int(shared.get('inverter_rx_ids', [0x201])[0])
-    for stale in (Path(options.record), tmp / f'sniff_{rate:g}.json'):
+    return options, plan
+
+
+def _stall_figures(result: Any, runner: Any, wall0: float, wall1: float
+                   ) -> tuple[dict[str, Any], list[Any]]:
+    """Platform and queued stalls within [wall0, wall1]: (figures, the platform stalls)."""
+    seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
+    stalls, queued = split(seen)
+    figures: dict[str, Any] = {}
+    if runner.stall_monitor is not None:
+        figures['platform_stall_threshold_ms'] = runner.stall_monitor.threshold * 1e3
+    figures['platform_stalls'] = len(stalls)
+    figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
+    figures['queued_stalls'] = len(queued)
+    figures['queued_stall_max_ms'] = max((s.late for s in queued), default=0.0) * 1e3
+    return figures, stalls
+
+
+def _bus_figures(sniff_out: Path, rate: float, wall0: float, wall1: float,
+                 stalls: list[Any]) -> dict[str, Any]:
+    """Missed cycles, gaps and bus load from the sniffer's record of [wall0, wall1]."""
+    if not sniff_out.is_file():
+        return {}
+    bus = BusRecord.from_json(json.loads(sniff_out.read_text()))
+    missed, longest, gaps = missed_cycles(bus.torque_times, 1.0 / rate, wall0, wall1)
+    frames, bits, span = bus.totals(wall0, wall1)
+    figures: dict[str, Any] = {
+        'missed_cycles': missed,
+        'missed_cycles_in_platform_stalls': missed_in_stalls(gaps, stalls),
+        # the rest, for diagnosis: when (from the window's start [s]) and how long [ms]
+        'gaps_outside_platform_stalls': [
+            [round(a - wall0, 3), round((b - a) * 1e3, 2)] for a, b, n in gaps
+            if not missed_in_stalls([(a, b, n)], stalls)][:5000],
+        'torque_frame_longest_gap_ms': longest * 1e3}
+    if span > 0:
+        figures['can_frames_per_s'] = frames / span
+        figures['can_bus_load_pct'] = 100.0 * bits / span / BUS_BITRATE
+    return figures
+
+
+def _window_figures(marks: Mapping[str, Any], result: Any, runner: Any, options: Any,
+                    sniff_out: Path, rate: float) -> dict[str, Any]:
+    """The figures of the measuring window ``marks`` (t0/t1, wall0/wall1, cpu, probes)."""
+    wall0, wall1 = marks['wall0'], marks['wall1']
+    figures: dict[str, Any] = {'window_s': marks['t1'] - marks['t0']}
+    latency = _bridge_latency(marks['bridge'])
+    for key in ('p50', 'p99', 'max'):
+        if key in latency:
+            figures[f'latency_input_to_can_{key}_ms'] = latency[key]
+    stall_figures, stalls = _stall_figures(result, runner, wall0, wall1)
+    figures.update(stall_figures)
+    figures.update(_bus_figures(sniff_out, rate, wall0, wall1, stalls))
+    if result.trip_explained_by is not None:
+        figures['trip_after_platform_stall_ms'] = result.trip_explained_by.late * 1e3
+    if options.record is not None and Path(options.record).is_file():
+        # the last 0.1 s of input may still have been on its way when measuring stopped
+        figures['chain_lost_samples'] = chain_lost_samples(Path(options.record), wall0,
+                                                           wall1 - 0.1)
+    figures.update(cpu_figures(marks['cpu0'], marks['cpu1'], marks['cpu_window']))
+    dropped = marks['recorder'].get('dropped_total')
+    if dropped is not None:
+        figures['recorder_dropped'] = int(dropped)
+    return figures
+
+
+def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
+                 tmp: Path, joins: int = 0) -> dict[str, Any]:
+    """One graph run at ``rate`` [Hz] (no floor beside it); return the figures."""
+    from wmds_common.core.profiles import load_profile
+    from wmds_common.testing import graph_env, unique_domain_id
+
+    from ..graph import GraphRunner
+    from ..joins import JoinTrials
+
+    domain = unique_domain_id()
+    env = graph_env(domain)
+    profile = load_profile(profile_name)
+    options, plan = _bench_session(rate, duration, profile, tmp)
+    torque_id = int(profile.for_node('can_bridge').get('inverter_rx_ids', [0x201])[0])
+    sniff_out = tmp / f'sniff_{rate:g}.json'
+    for stale in (Path(options.record), sniff_out):
         stale.unlink(missing_ok=True)  # of the previous session at this rate
     # The CAN reader at the priority of the chain's nodes (one place: the profile).
     chain_priority = int(profile.for_node('mca')['sched_priority'])
     probe = _diagnostics_probe(domain)
-    sniff_out = tmp / f'sniff_{rate:g}.json'
     sniffer = _start_sniffer(plan.can_interface, plan.can_channel, torque_id, chain_priority,
                              env, sniff_out)
     # A delay of half a period makes a cycle miss (missed_cycles): the probes report
@@ -311,7 +386,6 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     runner = GraphRunner(plan, profile.path, env=env, quiet_nodes=not verbose,
                          stall_threshold=0.5 / rate)
     marks: dict[str, Any] = {}
-    from ..joins import JoinTrials
     joiners = JoinTrials(joins, env)
 
     def start() -> None:
@@ -350,47 +424,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
     if joins:
         from ..joins import heartbeat_stamps
         figures.update(joiners.figures(heartbeat_stamps(options.record), result.trip_stamp))
-    if 't1' not in marks:
-        return figures
-    window = marks['t1'] - marks['t0']
-    figures['window_s'] = window
-    latency = _bridge_latency(marks['bridge'])
-    for key in ('p50', 'p99', 'max'):
-        if key in latency:
-            figures[f'latency_input_to_can_{key}_ms'] = latency[key]
-    wall0, wall1 = marks['wall0'], marks['wall1']
-    seen = [s for s in result.platform_stalls if wall0 <= s.end and s.start <= wall1]
-    stalls, queued = split(seen)
-    if runner.stall_monitor is not None:
-        figures['platform_stall_threshold_ms'] = runner.stall_monitor.threshold * 1e3
-    figures['platform_stalls'] = len(stalls)
-    figures['platform_stall_max_ms'] = max((s.late for s in stalls), default=0.0) * 1e3
-    figures['queued_stalls'] = len(queued)
-    figures['queued_stall_max_ms'] = max((s.late for s in queued), default=0.0) * 1e3
-    if sniff_out.is_file():
-        bus = BusRecord.from_json(json.loads(sniff_out.read_text()))
-        missed, longest, gaps = missed_cycles(bus.torque_times, 1.0 / rate, wall0, wall1)
-        frames, bits, span = bus.totals(wall0, wall1)
-        figures['missed_cycles'] = missed
-        figures['missed_cycles_in_platform_stalls'] = missed_in_stalls(gaps, stalls)
-        # the rest, for diagnosis: when (from the window's start [s]) and how long [ms]
-        figures['gaps_outside_platform_stalls'] = [
-            [round(a - wall0, 3), round((b - a) * 1e3, 2)] for a, b, n in gaps
-            if not missed_in_stalls([(a, b, n)], stalls)][:5000]
-        figures['torque_frame_longest_gap_ms'] = longest * 1e3
-        if span > 0:
-            figures['can_frames_per_s'] = frames / span
-            figures['can_bus_load_pct'] = 100.0 * bits / span / BUS_BITRATE
-    if result.trip_explained_by is not None:
-        figures['trip_after_platform_stall_ms'] = result.trip_explained_by.late * 1e3
-    if options.record is not None and Path(options.record).is_file():
-        # the last 0.1 s of input may still have been on its way when measuring stopped
-        figures['chain_lost_samples'] = chain_lost_samples(Path(options.record), wall0,
-                                                           wall1 - 0.1)
-    figures.update(cpu_figures(marks['cpu0'], marks['cpu1'], marks['cpu_window']))
-    dropped = marks['recorder'].get('dropped_total')
-    if dropped is not None:
-        figures['recorder_dropped'] = int(dropped)
+    if 't1' in marks:
+        figures.update(_window_figures(marks, result, runner, options, sniff_out, rate))
     return figures
 
 

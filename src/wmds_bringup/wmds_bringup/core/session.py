@@ -274,7 +274,32 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
              and not (n == 'plant' and options.hardware)]
     bypass = default_no_mca(options.maneuver) if options.no_mca is None else options.no_mca
     overrides: dict[str, dict[str, Any]] = {n: {} for n in names}
+    _drive_overrides(options, overrides, bypass, lp_tuning)
+    interface, channel = _can_bus(options, shared)
+    for node in BUS_NODES:
+        if node in overrides:
+            overrides[node].update(can_interface=interface, can_channel=channel)
+    warnings = (UDP_MULTICAST_WARNING,) if interface == 'udp_multicast' else ()
+    if 'recorder' in overrides and options.record is not None:
+        overrides['recorder'][recorder_path_param] = str(options.record)
+    if 'recorder' in overrides and not options.live:
+        overrides['recorder'][recorder_live_param] = 0
+    if expected_nodes_param is not None:
+        overrides['watchdog'][expected_nodes_param] = [n for n in names if n != 'watchdog']
+    _user_params(options, overrides)
+    if 'brake_reset_delay' not in shared:
+        raise SessionError("the profile's /** section has no brake_reset_delay (the lifting "
+                           'brake: relay closed at rest -> the wheels carry the base again, '
+                           's): the runner cannot tell when the manoeuvre may start')
+    nodes = tuple(NodePlan(n, NODE_PACKAGES[n], overrides[n]) for n in names)
+    return SessionPlan(nodes=nodes, bypass_mca=bypass, can_interface=interface,
+                       can_channel=channel,
+                       brake_lift_time=float(shared['brake_reset_delay']), warnings=warnings)
 
+
+def _drive_overrides(options: SessionOptions, overrides: dict[str, dict[str, Any]],
+                     bypass: bool, lp_tuning: tuple[float, float] | None) -> None:
+    """The manoeuvre, rate, set-up, scaling, bypass and low-pass of the session."""
     overrides['vehicle_input'].update(maneuver=options.maneuver, autostart=False)
     if options.rate is not None:
         overrides['vehicle_input']['rate'] = float(options.rate)
@@ -289,6 +314,9 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
         overrides['mca']['lp_damping'] = float(lp_tuning[0])
         overrides['mca']['lp_time_constant'] = float(lp_tuning[1])
 
+
+def _can_bus(options: SessionOptions, shared: Mapping[str, Any]) -> tuple[str, str]:
+    """The session's CAN (interface, channel): the options', else the profile's or the sim's."""
     if options.hardware:
         interface = options.can_interface or str(shared.get('can_interface', 'socketcan'))
         channel = options.can_channel or str(shared.get('can_channel', 'can0'))
@@ -297,18 +325,11 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
         channel = options.can_channel or (
             sim_can_channel(shared.get('can_channel')) if interface in MULTICAST_INTERFACES
             else str(shared.get('can_channel', 'vcan0')))
-    for node in BUS_NODES:
-        if node in overrides:
-            overrides[node].update(can_interface=interface, can_channel=channel)
-    warnings = (UDP_MULTICAST_WARNING,) if interface == 'udp_multicast' else ()
+    return interface, channel
 
-    if 'recorder' in overrides and options.record is not None:
-        overrides['recorder'][recorder_path_param] = str(options.record)
-    if 'recorder' in overrides and not options.live:
-        overrides['recorder'][recorder_live_param] = 0
-    if expected_nodes_param is not None:
-        overrides['watchdog'][expected_nodes_param] = [n for n in names if n != 'watchdog']
 
+def _user_params(options: SessionOptions, overrides: dict[str, dict[str, Any]]) -> None:
+    """Apply the ``--param`` overrides last; SessionError for a node not started."""
     for override in options.params:
         if override.node not in overrides:
             raise SessionError(
@@ -318,11 +339,3 @@ def plan_session(options: SessionOptions, shared: Mapping[str, Any],
                    else '')
                 + (' (--hardware: no plant)' if override.node == 'plant' else ''))
         overrides[override.node][override.name] = override.value
-    if 'brake_reset_delay' not in shared:
-        raise SessionError("the profile's /** section has no brake_reset_delay (the lifting "
-                           'brake: relay closed at rest -> the wheels carry the base again, '
-                           's): the runner cannot tell when the manoeuvre may start')
-    nodes = tuple(NodePlan(n, NODE_PACKAGES[n], overrides[n]) for n in names)
-    return SessionPlan(nodes=nodes, bypass_mca=bypass, can_interface=interface,
-                       can_channel=channel,
-                       brake_lift_time=float(shared['brake_reset_delay']), warnings=warnings)

@@ -247,79 +247,14 @@ class SimConfig:
         ConfigError
             Listing every missing, out-of-range or inconsistent value.
         """
-        problems: list[str] = []
-        vehicle = inverters = relay = plant = None
-        try:
-            vehicle = VehicleParams.from_params(values, source)
-        except ConfigError as exc:
-            problems += exc.problems
-        try:
-            inverters = InverterConfig.from_params(values, source)
-        except ConfigError as exc:
-            problems += exc.problems
-        try:
-            relay = validate_values(RELAY_SPECS, values, source)
-        except ConfigError as exc:
-            problems += exc.problems
-        try:
-            plant = validate_values(PLANT_SPECS, values, source)
-        except ConfigError as exc:
-            problems += exc.problems
-        if vehicle is None or inverters is None or relay is None or plant is None:
-            raise ConfigError(problems)
-        problems += consistency_problems(
-            plant, relay, [i for inv in inverters.inverters for i in (inv.rx_id, inv.tx_id)])
-        if problems:
-            raise ConfigError(problems)
+        vehicle, inverters, relay, plant = _checked_sections(values, source)
         try:
             pad_drop = PadDropParams.from_params({**plant, 'mass': vehicle.mass})
         except ValueError as exc:
             raise ConfigError([str(exc)]) from exc
-        tire = tire_set(plant['tire_set'], plant['tire_friction_scale'])
-        params = PlantParams(
-            vehicle=vehicle, tire=tire, wheel_inertia=plant['wheel_inertia'],
-            torque_time_constant=plant['torque_time_constant'],
-            steer_damping=plant['steer_damping'], pad_friction=plant['pad_friction'],
-            pad_positions=default_pad_positions(vehicle, plant['pad_edge_fraction'],
-                                                plant['pad_units'] // 3),
-            dt=DT, drive_efficiency=plant['drive_efficiency'],
-            recuperation_limit=plant['recuperation_limit'])
-        servo = SteerServoParams(
-            inertia=vehicle.steer_inertia, torque_max=vehicle.steer_torque_max,
-            bandwidth=plant['steer_bandwidth'], speed_gain=plant['steer_speed_gain'],
-            brake_margin=plant['steer_brake_margin'])
-        devices = []
-        for inv in inverters.inverters:
-            steer = inv.is_steer
-            devices.append(InverterDeviceConfig(
-                role=inv.role, rx_id=inv.rx_id, tx_id=inv.tx_id,
-                mode=(AxisMode(plant['steer_mode']) if steer else AxisMode.TORQUE),
-                torque_full_scale=(inverters.steer_torque_full_scale if steer
-                                   else inverters.torque_full_scale),
-                torque_limit=vehicle.steer_torque_max if steer else vehicle.wheel_torque_max,
-                gear_ratio=vehicle.gear_ratio, speed_max_rpm=inverters.speed_max_rpm,
-                counts_per_rev=inverters.position_counts_per_rev,
-                torque_constant=plant['motor_torque_constant'],
-                device_current_raw=plant['device_current_raw'],
-                current_200pc_raw=plant['current_200pc_raw'],
-                bus_voltage=plant['bus_voltage'],
-                bus_voltage_digits_per_volt=inverters.bus_voltage_digits_per_volt,
-                temperatures_raw=(plant['motor_temperature_raw'], plant['igbt_temperature_raw'],
-                                  plant['air_temperature_raw']),
-                boot_can_timeout_ms=plant['boot_can_timeout_ms'],
-                servo=servo if steer else None,
-                setpoint_interpolation=plant['steer_setpoint_interpolation'],
-                in_position_tolerance=plant['steer_in_position_tolerance'],
-                hold_gain=vehicle.wheel_torque_max / 10.0 if vehicle.wheel_torque_max > 0
-                else 1.0))
-        sensor = SensorParams(
-            seed=plant['sensor_seed'], accel_noise_std=plant['accel_noise_std'],
-            gyro_noise_std=plant['gyro_noise_std'],
-            velocity_noise_std=plant['velocity_noise_std'],
-            position_noise_std=plant['position_noise_std'],
-            yaw_noise_std=plant['yaw_noise_std'],
-            accel_bias=(plant['accel_bias'][0], plant['accel_bias'][1]),
-            gyro_bias=plant['gyro_bias'], delay_steps=int(round(plant['sensor_delay'] / DT)))
+        params = _plant_params(vehicle, plant)
+        devices = _inverter_devices(vehicle, inverters, plant)
+        sensor = _sensor_params(plant)
         return cls(
             plant=params, inverters=tuple(devices),
             relay_keepalive_id=relay['relay_keepalive_id'],
@@ -331,6 +266,89 @@ class SimConfig:
             brake_reset_delay=plant['brake_reset_delay'],
             start_on_pads=plant['start_on_pads'], pad_drop=pad_drop, sensor=sensor,
             sensor_period_steps=int(round(1.0 / (plant['sensor_rate'] * DT))))
+
+
+def _checked_sections(values: Mapping[str, Any], source: str
+                      ) -> tuple[VehicleParams, Any, dict[str, Any], dict[str, Any]]:
+    """The vehicle, inverters, relay and plant sections; ConfigError listing every problem."""
+    problems: list[str] = []
+    sections: list[Any] = []
+    for check in (lambda: VehicleParams.from_params(values, source),
+                  lambda: InverterConfig.from_params(values, source),
+                  lambda: validate_values(RELAY_SPECS, values, source),
+                  lambda: validate_values(PLANT_SPECS, values, source)):
+        try:
+            sections.append(check())
+        except ConfigError as exc:
+            problems += exc.problems
+            sections.append(None)
+    if any(x is None for x in sections):
+        raise ConfigError(problems)
+    vehicle, inverters, relay, plant = sections
+    problems += consistency_problems(
+        plant, relay, [i for inv in inverters.inverters for i in (inv.rx_id, inv.tx_id)])
+    if problems:
+        raise ConfigError(problems)
+    return vehicle, inverters, relay, plant
+
+
+def _plant_params(vehicle: VehicleParams, plant: Mapping[str, Any]) -> PlantParams:
+    """The base dynamics' parameters: the vehicle, tyres, pads and drive losses."""
+    tire = tire_set(plant['tire_set'], plant['tire_friction_scale'])
+    return PlantParams(
+        vehicle=vehicle, tire=tire, wheel_inertia=plant['wheel_inertia'],
+        torque_time_constant=plant['torque_time_constant'],
+        steer_damping=plant['steer_damping'], pad_friction=plant['pad_friction'],
+        pad_positions=default_pad_positions(vehicle, plant['pad_edge_fraction'],
+                                            plant['pad_units'] // 3),
+        dt=DT, drive_efficiency=plant['drive_efficiency'],
+        recuperation_limit=plant['recuperation_limit'])
+
+
+def _inverter_devices(vehicle: VehicleParams, inverters: Any, plant: Mapping[str, Any]
+                      ) -> list[InverterDeviceConfig]:
+    """One emulated inverter per configured drive: traction in torque mode, steer servos."""
+    servo = SteerServoParams(
+        inertia=vehicle.steer_inertia, torque_max=vehicle.steer_torque_max,
+        bandwidth=plant['steer_bandwidth'], speed_gain=plant['steer_speed_gain'],
+        brake_margin=plant['steer_brake_margin'])
+    devices = []
+    for inv in inverters.inverters:
+        steer = inv.is_steer
+        devices.append(InverterDeviceConfig(
+            role=inv.role, rx_id=inv.rx_id, tx_id=inv.tx_id,
+            mode=(AxisMode(plant['steer_mode']) if steer else AxisMode.TORQUE),
+            torque_full_scale=(inverters.steer_torque_full_scale if steer
+                               else inverters.torque_full_scale),
+            torque_limit=vehicle.steer_torque_max if steer else vehicle.wheel_torque_max,
+            gear_ratio=vehicle.gear_ratio, speed_max_rpm=inverters.speed_max_rpm,
+            counts_per_rev=inverters.position_counts_per_rev,
+            torque_constant=plant['motor_torque_constant'],
+            device_current_raw=plant['device_current_raw'],
+            current_200pc_raw=plant['current_200pc_raw'],
+            bus_voltage=plant['bus_voltage'],
+            bus_voltage_digits_per_volt=inverters.bus_voltage_digits_per_volt,
+            temperatures_raw=(plant['motor_temperature_raw'], plant['igbt_temperature_raw'],
+                              plant['air_temperature_raw']),
+            boot_can_timeout_ms=plant['boot_can_timeout_ms'],
+            servo=servo if steer else None,
+            setpoint_interpolation=plant['steer_setpoint_interpolation'],
+            in_position_tolerance=plant['steer_in_position_tolerance'],
+            hold_gain=vehicle.wheel_torque_max / 10.0 if vehicle.wheel_torque_max > 0
+            else 1.0))
+    return devices
+
+
+def _sensor_params(plant: Mapping[str, Any]) -> SensorParams:
+    """The IMU and odometry emulation: noise, bias and delay."""
+    return SensorParams(
+        seed=plant['sensor_seed'], accel_noise_std=plant['accel_noise_std'],
+        gyro_noise_std=plant['gyro_noise_std'],
+        velocity_noise_std=plant['velocity_noise_std'],
+        position_noise_std=plant['position_noise_std'],
+        yaw_noise_std=plant['yaw_noise_std'],
+        accel_bias=(plant['accel_bias'][0], plant['accel_bias'][1]),
+        gyro_bias=plant['gyro_bias'], delay_steps=int(round(plant['sensor_delay'] / DT)))
 
 
 def consistency_problems(plant: Mapping[str, Any], relay: Mapping[str, Any],

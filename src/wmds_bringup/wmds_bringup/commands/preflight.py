@@ -202,117 +202,153 @@ def _latency(window: float) -> tuple[float, bool, float, int]:
     return worst, realtime, threshold, len(os.sched_getaffinity(0))
 
 
-def run(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
-    """Measure and judge; returns the checks and the plant's output lines."""
-    import can
-    from wmds_common.canbus import open_bus
-    from wmds_common.core.profiles import load_profile
-    from wmds_drive_can.core.inverter_config import INVERTER_ROLES
-
-    from ..core import preflight as pf
-    from ..core.session import NODE_PACKAGES, sim_can_channel, SIM_CAN_INTERFACE
-
-    profile = load_profile(args.profile)
-    bridge = profile.for_node('can_bridge')
-    watchdog = profile.for_node('watchdog')
-    plant_section = profile.for_node('plant')
+def _bus_params(args: argparse.Namespace, bridge: dict[str, Any]) -> dict[str, Any]:
+    """The CAN bus to check: the options', else the profile's (hardware) or the sim's."""
+    from ..core.session import sim_can_channel, SIM_CAN_INTERFACE
     if args.hardware:
         interface = args.can_interface or bridge['can_interface']
         channel = args.can_channel or str(bridge['can_channel'])
     else:
         interface = args.can_interface or SIM_CAN_INTERFACE
         channel = args.can_channel or sim_can_channel(bridge.get('can_channel'))
-    bus_params = {'can_interface': interface, 'can_channel': channel,
-                  'can_bitrate': int(bridge['can_bitrate'])}
+    return {'can_interface': interface, 'can_channel': channel,
+            'can_bitrate': int(bridge['can_bitrate'])}
+
+
+def _host_checks(bus_params: dict[str, Any], profile: Any) -> list[Any]:
+    """The CAN link (or the simulated bus) and the SCHED_FIFO limit."""
+    from ..core import preflight as pf
+    from ..core.session import NODE_PACKAGES
+    interface, channel = bus_params['can_interface'], bus_params['can_channel']
+    checks: list[Any] = []
+    if interface == 'socketcan':
+        link, why = _ip_link(channel)
+        checks += pf.check_can_link(channel, link, bus_params['can_bitrate'], why)
+    else:
+        checks.append(pf.check_simulated_bus(interface, channel))
+    wanted = max(int(profile.for_node(n).get('sched_priority', 0)) for n in NODE_PACKAGES)
+    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    checks.append(pf.check_rtprio(os.geteuid(), soft, wanted, resource.RLIM_INFINITY))
+    return checks
+
+
+def _count_topics(ros: Any, streams: list[Any]) -> dict[str, _Counter]:
+    """A counter subscribed to every sensor stream that is a topic, by topic."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+    from wmds_common.topics import STREAM_QOS
+    types = {'Imu': Imu, 'Odometry': Odometry}
+    counters = {}
+    for s in streams:
+        if s.kind == 'topic':
+            counters[s.source] = _Counter()
+            ros.node.create_subscription(types[s.msg_type], s.source, counters[s.source],
+                                         STREAM_QOS)
+    return counters
+
+
+def _start_plant(args: argparse.Namespace, profile: Any, bus_params: dict[str, Any],
+                 lines: list[str], ros: Any) -> Any:
+    """Start the simulated plant and wait for its heartbeat (60 s at most)."""
+    from std_msgs.msg import Header
+    from wmds_common.topics import HEARTBEAT, STREAM_QOS
+    beats: list[str] = []
+    ros.node.create_subscription(Header, HEARTBEAT, lambda m: beats.append(m.frame_id),
+                                 STREAM_QOS)
+    plant = _plant(args, profile, bus_params, lines)
+    deadline = time.monotonic() + 60.0
+    while 'plant' not in beats:
+        if time.monotonic() > deadline or not plant.alive():
+            raise RuntimeError('the plant did not start (no heartbeat within 60 s):\n'
+                               + '\n'.join(plant.output().splitlines()[-20:]))
+        time.sleep(0.1)
+    return plant
+
+
+def _device_checks(args: argparse.Namespace, bus_params: dict[str, Any], bridge: Any,
+                   watchdog: Any, plant_section: Any, streams: list[Any],
+                   counters: dict[str, _Counter]) -> list[Any]:
+    """Open the bus, listen to the inverters, the relay module and the sensors; judge."""
+    import can
+    from wmds_common.canbus import open_bus
+    from wmds_drive_can.core.inverter_config import INVERTER_ROLES
+
+    from ..core import preflight as pf
     inverters = list(zip(INVERTER_ROLES, bridge['inverter_rx_ids'], bridge['inverter_tx_ids'],
                          strict=True))
     status_id = int(watchdog['relay_status_id'])
     status_period = 1e-3 * float(plant_section.get('relay_status_period_ms', 20.0))
-    streams = pf.sensor_streams(plant_section, args.hardware)
     can_sensors = [s for s in streams if s.kind == 'can']
+    ids = ([tx for _, _, tx in inverters] + [status_id]
+           + [int(s.source, 16) for s in can_sensors])
+    try:
+        bus = open_bus(bus_params, can_filters=[
+            {'can_id': i, 'can_mask': 0x7FF, 'extended': False} for i in ids])
+    except can.CanError as exc:
+        return [pf.Check('can_open', False, str(exc), 'the bus opens',
+                         'see can_link_up; the interface and channel as the '
+                         'profile says (--can-interface, --can-channel)')]
+    try:
+        for c in counters.values():
+            c.counting = True
+        t0 = time.monotonic()
+        got = _measure_devices(bus, inverters, status_id, can_sensors, args.window,
+                               args.reply_timeout)
+        for c in counters.values():
+            c.counting = False
+        window = time.monotonic() - t0   # the topics were counted that long
+    finally:
+        bus.shutdown()
     checks: list[Any] = []
+    for role, rx_id, tx_id in inverters:
+        answer = got['inverters'][role]
+        checks.append(pf.check_inverter(role, rx_id, tx_id,
+                                        None if answer is None else answer[0],
+                                        args.reply_timeout,
+                                        None if answer is None else answer[1]))
+    status = got['relay_status']
+    checks += pf.check_relay(got['relay_frames'], args.window, status_period, status_id,
+                             None if status is None else status.relay_closed,
+                             None if status is None else status.estop_pressed,
+                             got['relay_malformed'])
+    for s in streams:
+        count = (counters[s.source].count if s.kind == 'topic'
+                 else got['can_sensors'][s.source])
+        checks.append(pf.check_stream(s, count, window if s.kind == 'topic'
+                                      else args.window))
+    return checks
+
+
+def run(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
+    """Measure and judge; returns the checks and the plant's output lines."""
+    from wmds_common.background import BackgroundNode
+    from wmds_common.core.profiles import load_profile
+
+    from ..core import preflight as pf
+
+    profile = load_profile(args.profile)
+    bridge = profile.for_node('can_bridge')
+    watchdog = profile.for_node('watchdog')
+    plant_section = profile.for_node('plant')
+    bus_params = _bus_params(args, bridge)
+    streams = pf.sensor_streams(plant_section, args.hardware)
     lines: list[str] = []
-    # the CAN link
-    if interface == 'socketcan':
-        link, why = _ip_link(channel)
-        checks += pf.check_can_link(channel, link, int(bridge['can_bitrate']), why)
-    else:
-        checks.append(pf.check_simulated_bus(interface, channel))
-    # SCHED_FIFO
-    wanted = max(int(profile.for_node(n).get('sched_priority', 0)) for n in NODE_PACKAGES)
-    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
-    checks.append(pf.check_rtprio(os.geteuid(), soft, wanted, resource.RLIM_INFINITY))
+    checks = _host_checks(bus_params, profile)
     latency_index = len(checks)
     plant = None
-    from wmds_common.background import BackgroundNode
     ros = BackgroundNode('wmds_preflight', int(os.environ.get('ROS_DOMAIN_ID', '0')))
     try:
-        from nav_msgs.msg import Odometry
-        from sensor_msgs.msg import Imu
-        from std_msgs.msg import Header
-        from wmds_common.topics import HEARTBEAT, STREAM_QOS
-        types = {'Imu': Imu, 'Odometry': Odometry}
-        counters = {}
-        for s in streams:
-            if s.kind == 'topic':
-                counters[s.source] = _Counter()
-                ros.node.create_subscription(types[s.msg_type], s.source, counters[s.source],
-                                             STREAM_QOS)
+        counters = _count_topics(ros, streams)
         if not args.hardware:
-            beats: list[str] = []
-            ros.node.create_subscription(Header, HEARTBEAT,
-                                         lambda m: beats.append(m.frame_id), STREAM_QOS)
-            plant = _plant(args, profile, bus_params, lines)
-            deadline = time.monotonic() + 60.0
-            while 'plant' not in beats:
-                if time.monotonic() > deadline or not plant.alive():
-                    raise RuntimeError('the plant did not start (no heartbeat within 60 s):\n'
-                                       + '\n'.join(plant.output().splitlines()[-20:]))
-                time.sleep(0.1)
+            plant = _start_plant(args, profile, bus_params, lines, ros)
         # discovery: wait (a while) until every sensor topic has its publisher, so the
         # counting window does not start before the samples can arrive
         deadline = time.monotonic() + DISCOVERY_WAIT
         while time.monotonic() < deadline and not all(
                 ros.node.count_publishers(topic) for topic in counters):
             time.sleep(0.1)
-        ids = ([tx for _, _, tx in inverters] + [status_id]
-               + [int(s.source, 16) for s in can_sensors])
-        try:
-            bus = open_bus(bus_params, can_filters=[
-                {'can_id': i, 'can_mask': 0x7FF, 'extended': False} for i in ids])
-        except can.CanError as exc:
-            checks.append(pf.Check('can_open', False, str(exc), 'the bus opens',
-                                   'see can_link_up; the interface and channel as the '
-                                   'profile says (--can-interface, --can-channel)'))
-            bus = None
-        if bus is not None:
-            try:
-                for c in counters.values():
-                    c.counting = True
-                t0 = time.monotonic()
-                got = _measure_devices(bus, inverters, status_id, can_sensors, args.window,
-                                       args.reply_timeout)
-                for c in counters.values():
-                    c.counting = False
-                window = time.monotonic() - t0   # the topics were counted that long
-            finally:
-                bus.shutdown()
-            for role, rx_id, tx_id in inverters:
-                answer = got['inverters'][role]
-                checks.append(pf.check_inverter(role, rx_id, tx_id,
-                                                None if answer is None else answer[0],
-                                                args.reply_timeout,
-                                                None if answer is None else answer[1]))
-            status = got['relay_status']
-            checks += pf.check_relay(got['relay_frames'], args.window, status_period, status_id,
-                                     None if status is None else status.relay_closed,
-                                     None if status is None else status.estop_pressed,
-                                     got['relay_malformed'])
-            for s in streams:
-                count = (counters[s.source].count if s.kind == 'topic'
-                         else got['can_sensors'][s.source])
-                checks.append(pf.check_stream(s, count, window if s.kind == 'topic'
-                                              else args.window))
+        checks += _device_checks(args, bus_params, bridge, watchdog, plant_section, streams,
+                                 counters)
         # the latency last: its probes run at SCHED_FIFO 95 and the plant is not needed
         worst, realtime, threshold, cpus = _latency(args.latency_window)
         bound = pf.latency_bound(float(watchdog['loop_period']),

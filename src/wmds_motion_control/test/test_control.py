@@ -72,8 +72,8 @@ def test_plan_drive_equals_the_step_object(setup: Setup) -> None:
 
 @pytest.mark.parametrize('setup', list(Setup))
 @pytest.mark.parametrize('gain', [1.0, 10.0])
-def test_plan_drive_equals_the_step_objects_distribution_bit_for_bit(setup: Setup,
-                                                                      gain: float) -> None:
+def test_plan_drive_equals_the_step_objects_distribution_bit_for_bit(
+        setup: Setup, gain: float) -> None:
     """One implementation: the plan runs the step's stages on arrays, the same numbers.
 
     Each sample of the plan equals MotionController._distribute (the step after its

@@ -286,8 +286,9 @@ def allocate_one(ax: Any, ay: Any, yaw: Any, geometry: Geometry, mu_max: float,
     if m.any(over):
         need = over & (_max_friction_one(scale, ax, ay, yaw, geometry) > mu_max)
         if m.any(need):
-            scale = m.on_rows(need, lambda *a: _bisect_friction(*a, geometry, mu_max, iterations),
-                            scale, scale, ax, ay, yaw)
+            def bisect(*a: Any) -> Any:
+                return _bisect_friction(*a, geometry, mu_max, iterations)
+            scale = m.on_rows(need, bisect, scale, scale, ax, ay, yaw)
         over = lift | need
     return OneAllocation(lift, over, scale, min_load, mu_demand,
                          (ax * scale, ay * scale, yaw * scale))

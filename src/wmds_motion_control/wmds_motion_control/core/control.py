@@ -779,9 +779,8 @@ def _plan(ref: FloatArray, v: FloatArray, r: FloatArray, dt: float, vehicle: Veh
     wheels = []
     for i, (px, py) in enumerate(g.points):
         hub = (vx - r * py, vy + r * px)
-        travel, rho, alpha, w_t, w_f, _ = (
-            np.broadcast_to(x, (n,)) for x in steer_target(*hub, *forces[i], c_alpha, v0, f0,
-                                                          blend))
+        target = steer_target(*hub, *forces[i], c_alpha, v0, f0, blend)
+        travel, rho, alpha, w_t, w_f, _ = (np.broadcast_to(x, (n,)) for x in target)
         rolling = w_t >= 1.0
         first = float(np.asarray(initial_steer, dtype=np.float64)[i])
         angles, cut, _ = steer_series(first, (travel + alpha).tolist(), rho.tolist(),

@@ -252,8 +252,8 @@ def steer_target(hx: Any, hy: Any, fx: Any, fy: Any, c_alpha: float | None,
     moving = hub_speed >= v0
     alpha = 0.0
     if c_alpha is not None and m.any(moving):
-        alpha = m.on_rows(moving, lambda f, phi: solve_slip(f, phi, c_alpha), 0.0, fmag,
-                        (rho - travel + math.pi) % (2.0 * math.pi) - math.pi)
+        phi = (rho - travel + math.pi) % (2.0 * math.pi) - math.pi
+        alpha = m.on_rows(moving, lambda f, p: solve_slip(f, p, c_alpha), 0.0, fmag, phi)
     if blend > 0.0:
         w_t = m.minimum(m.maximum((hub_speed - v0) / blend, 0.0), 1.0)
     else:

@@ -19,5 +19,6 @@ def test_flake8(package: str) -> None:
 
 @pytest.mark.parametrize('package', PACKAGES)
 def test_pep257(package: str) -> None:
-    rc = pep257_main(argv=[str(SRC / package / package), '--convention', 'numpy', '--add-ignore', 'D105', 'D401'])
+    rc = pep257_main(argv=[str(SRC / package / package), '--convention', 'numpy',
+                           '--add-ignore', 'D105', 'D401'])
     assert rc == 0, f'pep257 errors in {package} (see output)'

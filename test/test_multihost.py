@@ -69,7 +69,7 @@ def _stop_all(procs: list[subprocess.Popen[str]], logs: list[Path]) -> list[str]
     for p in procs[::-1]:
         p.send_signal(signal.SIGINT)
     hung = []
-    for p, log in zip(procs, logs):
+    for p, log in zip(procs, logs, strict=True):
         try:
             p.wait(20)
         except subprocess.TimeoutExpired:
@@ -89,7 +89,8 @@ def test_dds_crosses_the_link_and_stops_when_it_is_down(hosts: netns.HostPair, r
     roles = [(['sink', '--out', str(out)], 1), (['relay', '--stage', '2'], 1),
              (['relay', '--stage', '1'], 0), (['source', '--rate', '100'], 0)]
     logs = [tmp_path / f'floor_{i}.log' for i in range(len(roles))]
-    procs = [_floor(role, hosts, host, env, log) for (role, host), log in zip(roles, logs)]
+    procs = [_floor(role, hosts, host, env, log) for (role, host), log in
+             zip(roles, logs, strict=True)]
     down_at = up_at = math.inf
     try:
         time.sleep(8.0)

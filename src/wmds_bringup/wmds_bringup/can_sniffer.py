@@ -84,7 +84,7 @@ def missed_cycles(times: list[float], period: float, t0: float, t1: float
     """
     inside = [t for t in times if t0 <= t <= t1]
     missed, longest, gaps = 0, 0.0, []
-    for a, b in zip(inside, inside[1:]):
+    for a, b in zip(inside, inside[1:], strict=False):
         gap = b - a
         longest = max(longest, gap)
         if gap > 1.5 * period:

@@ -180,7 +180,8 @@ def _stop_rounds(probe: Probe, graph_env: dict, profile_path: str, started: Star
             for name, node in nodes.items():
                 # mid-stream: the node has published outputs of its own since its start
                 working = probe.wait_for(
-                    lambda: not node.alive() or _count(probe, outputs[name]) > before[name] + 5,
+                    lambda node=node, name=name, before=before:
+                    not node.alive() or _count(probe, outputs[name]) > before[name] + 5,
                     timeout=60.0)
                 assert working and node.alive(), (
                     f'round {round_}: {name} did not start working on the 200 Hz stream '

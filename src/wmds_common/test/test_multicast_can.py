@@ -171,7 +171,7 @@ def test_two_channels_do_not_see_each_other(buses) -> None:
     g1, g2 = new_group(), new_group()
     a1, b1 = buses(g1), buses(g1, can_filters=exact(0x181))
     a2, b2 = buses(g2), buses(g2, can_filters=exact(0x181))
-    for i in range(20):
+    for _ in range(20):
         a1.send(frame(0x181, b'\x01'))
         a2.send(frame(0x181, b'\x02'))
     assert [bytes(m.data) for m in drain(b1)] == [b'\x01'] * 20

@@ -157,7 +157,7 @@ def stall_explaining(stalls: Iterable[Stall], trip_time: float,
 def summarise(stalls: Sequence[Stall]) -> str:
     """One line, e.g. ``host: 3, worst 132 ms (CPU 0); queued: none`` (:func:`of_the_host`)."""
     parts = []
-    for label, some in zip(('host', 'queued'), split(stalls)):
+    for label, some in zip(('host', 'queued'), split(stalls), strict=True):
         if not some:
             parts.append(f'{label}: none')
             continue

@@ -243,8 +243,9 @@ def test_bad_input_is_dropped_with_an_error_naming_the_cause(
                 imu.publish(serialize_message(msg)[:60] if fields.get('truncate') else msg)
                 bad_stamps.append(stamp)
                 found = probe.wait_for(
-                    lambda n=seen_before: [s for s in statuses(probe, 'mca')[n:]
-                                           if s.level[0] == ERROR and text in s.message],
+                    lambda n=seen_before, text=text: [
+                        s for s in statuses(probe, 'mca')[n:]
+                        if s.level[0] == ERROR and text in s.message],
                     5.0 if attempt < 2 else 20.0)
                 if found:
                     break

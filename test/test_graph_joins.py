@@ -28,6 +28,8 @@ from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
 #: Participants joining and leaving the armed session, one after the other.
 JOINS = 5
+#: The session's length from the manoeuvre's start [s]: room for the joins.
+SESSION_S = 75
 
 
 @pytest.mark.graph
@@ -36,8 +38,11 @@ def test_participants_joining_an_armed_session_trip_nothing(tmp_path: Path) -> N
     def attempt(number: int) -> tuple[int, str, JoinTrials, Path]:
         env = graph_env(unique_domain_id())
         bag = tmp_path / f'joins_{number}.mcap'
-        joins = JoinTrials(JOINS, env, list_time=2.0)
-        session = start_wmds(['run', '--maneuver', 'eight_track_slow', '--duration', '40',
+        joins = JoinTrials(JOINS, env)
+        # the T-junction, then the base stands armed until SESSION_S from its start: the
+        # five joins take 25-55 s here (a joiner's Python and rclpy start-up included)
+        session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
+                              '--duration', str(SESSION_S),
                               '--record', str(bag), '--can-channel', unique_can_channel()],
                              env)
         try:

@@ -13,7 +13,7 @@ buffer), ``socketcan`` and ``virtual`` open as python-can ships them.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 import select
 import time
 from typing import Any
@@ -21,7 +21,7 @@ from typing import Any
 import can
 
 __all__ = ['FILTERED_BELOW_RECV', 'SIMULATED_INTERFACES', 'WaitingFrames', 'describe_bus',
-           'open_bus']
+           'frame_sender', 'open_bus']
 
 #: Interfaces without a bit rate (simulated buses).
 SIMULATED_INTERFACES = ('virtual', 'udp_multicast', 'wmds_multicast')
@@ -91,8 +91,13 @@ class WaitingFrames:
         except (OSError, ValueError):
             return False
 
-    def take(self) -> Iterator[tuple[float, can.Message]]:
-        """Yield (arrival [s, monotonic], message) for every waiting frame.
+    def take(self) -> Iterator[tuple[float, int, bytes, bool, bool, bool]]:
+        """Yield (arrival [s, monotonic], id, data, remote, extended, error) per waiting frame.
+
+        The fields of python-can's message (``arbitration_id``, ``data`` as bytes,
+        ``b''`` for a remote frame, ``is_remote_frame``, ``is_extended_id``,
+        ``is_error_frame``); from ``wmds_multicast`` without building the message
+        (:meth:`~wmds_common.multicast_can.WmdsMulticastBus.recv_fields`).
 
         Raises
         ------
@@ -100,15 +105,39 @@ class WaitingFrames:
             From ``recv`` (the frames yielded before it are valid; the rest wait
             for the next call).
         """
-        recv = self.bus.recv
+        recv_fields = getattr(self.bus, 'recv_fields', None)
+        recv = self.bus.recv if recv_fields is None else recv_fields
         monotonic = time.monotonic
         wall = time.time
         while True:
-            msg = recv(0.0)
-            if msg is None:
+            got = recv(0.0)
+            if got is None:
                 if self.readable():
                     continue
                 return
             now = monotonic()
-            stamp = msg.timestamp + (now - wall())  # the offset now: the clock may step
-            yield (stamp if -1.0 < stamp - now <= 0.0 else now), msg
+            if recv_fields is None:
+                remote = got.is_remote_frame
+                stamp, can_id, data = got.timestamp, got.arbitration_id, (
+                    b'' if remote else bytes(got.data))
+                ext, error = got.is_extended_id, got.is_error_frame
+            else:
+                stamp, can_id, _dlc, data, remote, ext, error = got
+            stamp += now - wall()   # the offset now: the clock may step
+            yield (stamp if -1.0 < stamp - now <= 0.0 else now), can_id, data, remote, ext, error
+
+
+def frame_sender(bus: can.BusABC) -> Callable[[int, bytes], None]:
+    """``send(can_id, data)`` of standard-id data frames on ``bus``, the cheapest way it has.
+
+    ``wmds_multicast``'s own ``send_data`` (no :class:`can.Message` per frame); on the
+    other interfaces a message per frame through python-can's ``bus.send``. Raises what
+    the bus's send raises.
+    """
+    send_data = getattr(bus, 'send_data', None)
+    if send_data is not None:
+        return send_data   # type: ignore[no-any-return]
+
+    def send(can_id: int, data: bytes) -> None:
+        bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+    return send

@@ -385,6 +385,35 @@ class WmdsMulticastBus(can.BusABC):
             self._log_after = now + _LOG_INTERVAL
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        got = self.recv_fields(timeout)
+        if got is None:
+            return None, True
+        stamp, can_id, dlc, data, remote, ext, error = got
+        return can.Message(
+            timestamp=stamp, arbitration_id=can_id, is_extended_id=ext,
+            is_remote_frame=remote, is_error_frame=error, dlc=dlc, data=data,
+            channel=self.channel), True
+
+    def recv_fields(self, timeout: float | None = None
+                    ) -> tuple[float, int, int, bytes, bool, bool, bool] | None:
+        """The next frame as its fields, without building a :class:`can.Message`; or None.
+
+        What :meth:`recv` returns, as ``(timestamp [s, wall clock], arbitration_id, dlc,
+        data, is_remote_frame, is_extended_id, is_error_frame)`` (``data`` is ``b''``
+        for a remote frame): for loops that read every frame of a busy bus (building
+        a ``can.Message`` costs about what reading its datagram does).
+
+        Parameters
+        ----------
+        timeout : float or None
+            The longest wait for a frame [s]; None waits without a limit, 0 only takes
+            a frame already waiting.
+
+        Raises
+        ------
+        can.CanOperationError
+            The bus is shut down, or receiving failed.
+        """
         if self._closed:
             raise can.CanOperationError(f'{self.channel_info}: the bus is shut down')
         ready = self._ready
@@ -433,13 +462,10 @@ class WmdsMulticastBus(can.BusABC):
                     stamp = sec + 1e-9 * nsec
                 else:
                     stamp = time.time()
-                remote = flags & FLAG_REMOTE
                 stats['delivered'] += 1
-                return can.Message(
-                    timestamp=stamp, arbitration_id=can_id, is_extended_id=bool(ext),
-                    is_remote_frame=bool(remote), is_error_frame=bool(flags & FLAG_ERROR),
-                    dlc=dlc, data=b'' if remote else payload[:dlc],
-                    channel=self.channel), True
+                if flags & FLAG_REMOTE:
+                    return stamp, can_id, dlc, b'', True, bool(ext), bool(error)
+                return stamp, can_id, dlc, payload[:dlc], False, bool(ext), bool(error)
             # Nothing waiting: wait for a socket (after the deadline, one last look).
             if timeout is None:
                 wait = -1.0
@@ -450,11 +476,11 @@ class WmdsMulticastBus(can.BusABC):
                 wait = deadline - now
                 if wait <= 0.0:
                     if last_look:
-                        return None, True
+                        return None
                     last_look, wait = True, 0.0
             got = self._wait(wait)
             if not got and wait >= 0.0:
-                return None, True
+                return None
             ready.extend(got)
 
     def _wait(self, wait: float) -> list[tuple[socket.socket, int]]:
@@ -494,9 +520,37 @@ class WmdsMulticastBus(can.BusABC):
         """
         if self._closed:
             raise can.CanOperationError(f'{self.channel_info}: the bus is shut down')
-        packet = encode_frame(msg)
-        dest = self._dest[ERROR_BLOCK if msg.is_error_frame
-                          else block_of(msg.arbitration_id, msg.is_extended_id)]
+        self._sendto(encode_frame(msg), self._dest[
+            ERROR_BLOCK if msg.is_error_frame
+            else block_of(msg.arbitration_id, msg.is_extended_id)], timeout)
+
+    def send_data(self, can_id: int, data: bytes, timeout: float | None = None) -> None:
+        """Send a standard-id data frame given by its fields, without a :class:`can.Message`.
+
+        The same datagram, and the same errors, as :meth:`send` of
+        ``can.Message(arbitration_id=can_id, data=data, is_extended_id=False)``; for
+        loops that send many frames (building the message costs about what the send does).
+
+        Parameters
+        ----------
+        can_id : int within [0, 0x7FF]
+            11-bit identifier.
+        data : bytes
+            0 to 8 data bytes (the DLC is their number).
+        timeout : float or None
+            The longest wait for room in a full send buffer [s].
+        """
+        if self._closed:
+            raise can.CanOperationError(f'{self.channel_info}: the bus is shut down')
+        if not 0 <= can_id <= _STD_MAX:
+            raise ValueError(f'CAN id 0x{can_id:X} out of range for a standard frame')
+        dlc = len(data)
+        if dlc > 8:
+            raise ValueError(f'DLC {dlc} / {dlc} data bytes: classic CAN has 0-8')
+        self._sendto(FRAME.pack(VERSION, 0, dlc, 0, can_id, data), self._dest[can_id >> 4],
+                     timeout)
+
+    def _sendto(self, packet: bytes, dest: tuple[str, int], timeout: float | None) -> None:
         try:
             self._tx.sendto(packet, dest)
             return

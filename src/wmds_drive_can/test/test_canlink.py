@@ -11,7 +11,7 @@ from wmds_drive_can.core.feedback import Frame
 
 def _link(channel: str, got: list) -> CanLink:
     params = {'can_interface': 'wmds_multicast', 'can_channel': channel, 'can_bitrate': 500000}
-    return CanLink(params, [0x181], lambda t, m: got.append(m), time.time).start()
+    return CanLink(params, [0x181], lambda *frame: got.append(frame), time.time).start()
 
 
 def _receive_until(link: CanLink, condition, timeout: float = 5.0) -> bool:
@@ -36,7 +36,7 @@ def test_error_frames_are_counted_not_handed_on(can_channel: str) -> None:
         other.send(can.Message(arbitration_id=0x181, data=b'\x30\x00\x00\x00',
                                is_extended_id=False))
         assert _receive_until(link, lambda: link.health.error_frames == 2 and got)
-        assert [m.arbitration_id for m in got] == [0x181]
+        assert [frame[:2] for frame in got] == [(0x181, b'\x30\x00\x00\x00')]
         assert link.health.state.value == 'bus-off' and link.health.bus_offs == 1
         assert link.connected   # an error frame is the controller's report, not a send failure
     finally:
@@ -49,18 +49,18 @@ def test_full_transmit_queue_is_counted_and_not_a_broken_link(can_channel: str) 
     # wire, since neither vcan nor the simulated bus fills up.
     link = _link(can_channel, [])
     bus = link._bus
-    real_send = bus.send
+    real_send = bus.send_data   # the link's path on wmds_multicast
     calls = []
 
-    def full(msg: can.Message, timeout: float | None = None) -> None:
-        calls.append(msg.arbitration_id)
+    def full(can_id: int, data: bytes, timeout: float | None = None) -> None:
+        calls.append(can_id)
         if len(calls) >= 2:
             raise can.CanOperationError('Failed to transmit: No buffer space available',
                                         errno.ENOBUFS)
-        real_send(msg, timeout)
+        real_send(can_id, data, timeout)
 
     try:
-        bus.send = full
+        bus.send_data = full
         frames = [Frame(0x201, b'\x90\x00\x00'), Frame(0x202, b'\x90\x00\x00'),
                   Frame(0x203, b'\x90\x00\x00')]
         link.send(frames)
@@ -72,10 +72,10 @@ def test_full_transmit_queue_is_counted_and_not_a_broken_link(can_channel: str) 
         assert queue.level == 1 and '2 frames given up' in queue.message
         assert [f.level for f in h.findings(time.monotonic() + 11.0, 10.0)
                 if f.key == 'can_tx_queue'] == [2]   # still full past the limit: ERROR
-        bus.send = real_send
+        bus.send_data = real_send
         time.sleep(0.1)   # the back-off (10 ms after the first failure) is over
         link.send(frames)
         assert h.tx_full_since != h.tx_full_since   # room again (nan)
     finally:
-        bus.send = real_send
+        bus.send_data = real_send
         link.close()

@@ -28,7 +28,6 @@ import math
 import sys
 import time
 
-import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -93,7 +92,7 @@ class CanBridgeNode(WmdsNode):
         self._events_logged = 0
         self._link_was_down = False   # the bus failed since the last start-up writes
         self.link = CanLink(self.params, [inv.tx_id for inv in self.cfg.inverters.inverters],
-                            self._on_frame, self._ros_now, self.params['bus_retry_min'],
+                            self._store.handle, self._ros_now, self.params['bus_retry_min'],
                             self.params['bus_retry_max'])
         self.get_logger().info(
             f'CAN bus {describe_bus(self.params)}, steer_mode {self.params["steer_mode"]}, '
@@ -124,11 +123,6 @@ class CanBridgeNode(WmdsNode):
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _on_frame(self, arrival: float, msg: can.Message) -> None:
-        """From the cycle's :meth:`CanLink.receive`: decode and store (never raises)."""
-        self._store.handle(msg.arbitration_id, bytes(msg.data), arrival,
-                           msg.is_remote_frame, msg.is_extended_id, msg.is_error_frame)
 
     def _log_events(self) -> None:
         events = self.controller.events

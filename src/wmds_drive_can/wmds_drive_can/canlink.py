@@ -81,8 +81,10 @@ class CanLink:
     rx_ids : sequence of int
         Ids to receive (a filter; everything else is dropped by the bus or here).
     on_frame : callable
-        ``on_frame(arrival, msg)``: every received ``can.Message`` with an id of
-        ``rx_ids`` and its arrival time [s, monotonic], called from :meth:`receive`.
+        ``on_frame(can_id, data, arrival, is_remote, is_extended)``: every received
+        frame with an id of ``rx_ids`` (its data as bytes, ``b''`` for a remote frame)
+        and its arrival time [s, monotonic], called from :meth:`receive` (no
+        ``can.Message`` is built on ``wmds_multicast``).
     clock : callable
         Returns the ROS time now [s], for latencies against header stamps.
     retry_min, retry_max : float > 0
@@ -90,7 +92,8 @@ class CanLink:
     """
 
     def __init__(self, params: Mapping[str, Any], rx_ids: Sequence[int],
-                 on_frame: Callable[[float, can.Message], None], clock: Callable[[], float],
+                 on_frame: Callable[[int, bytes, float, bool, bool], object],
+                 clock: Callable[[], float],
                  retry_min: float = 0.01, retry_max: float = 1.0) -> None:
         self.params = dict(params)
         self.name = describe_bus(params)
@@ -172,12 +175,12 @@ class CanLink:
         on_frame = self._on_frame
         n = 0
         try:
-            for arrival, msg in reader.take():
+            for arrival, can_id, data, remote, ext, error in reader.take():
                 n += 1
-                if msg.is_error_frame:
-                    self.health.on_error_frame(msg.arbitration_id, msg.data, arrival)
-                elif msg.arbitration_id in ids:   # software-filtered buses: recv filtered
-                    on_frame(arrival, msg)
+                if error:
+                    self.health.on_error_frame(can_id, data, arrival)
+                elif can_id in ids:   # software-filtered buses: recv filtered
+                    on_frame(can_id, data, arrival, remote, ext)
         except (can.CanError, OSError, ValueError) as exc:
             self._fail(f'receive error on {self.name}: {exc}')
         return n
@@ -228,13 +231,17 @@ class CanLink:
         return self._send_batch(bus, frames)
 
     def _send_batch(self, bus: can.BusABC, frames: list[Frame]) -> bool:
+        send_data = getattr(bus, 'send_data', None)   # wmds_multicast: no can.Message
         msg = self._msg
         for k, frame in enumerate(frames):
-            msg.arbitration_id = frame.can_id
-            msg.data = bytearray(frame.data)
-            msg.dlc = len(frame.data)
             try:
-                bus.send(msg, timeout=0.0)
+                if send_data is not None:
+                    send_data(frame.can_id, frame.data, 0.0)
+                else:
+                    msg.arbitration_id = frame.can_id
+                    msg.data = bytearray(frame.data)
+                    msg.dlc = len(frame.data)
+                    bus.send(msg, timeout=0.0)
             except (can.CanError, OSError, ValueError) as exc:
                 text = f'send of 0x{frame.can_id:03X} on {self.name} failed: {exc}'
                 code = getattr(exc, 'error_code', None) or getattr(exc, 'errno', None)

@@ -63,7 +63,7 @@ import can
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool
-from wmds_common.canbus import describe_bus, open_bus, WaitingFrames
+from wmds_common.canbus import describe_bus, frame_sender, open_bus, WaitingFrames
 from wmds_common.core.can_errors import encode_error_frame
 from wmds_common.core.cdr import ImuEncoder, OdometryEncoder
 from wmds_common.core.clock import describe_step, LOGGED_STEP_NS, WallAnchor
@@ -118,13 +118,11 @@ class _FrameReader:
         """Append every waiting frame for the devices to ``into`` as (arrival [s], frame)."""
         ids = self.ids
         try:
-            for arrival, msg in self._waiting.take():
-                if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in ids:
+            for arrival, can_id, data, remote, ext, error in self._waiting.take():
+                if error or ext or can_id not in ids:
                     continue
                 try:
-                    frame = CanFrame(msg.arbitration_id,
-                                     b'' if msg.is_remote_frame else bytes(msg.data),
-                                     is_remote=msg.is_remote_frame)
+                    frame = CanFrame(can_id, data, remote)
                 except ValueError:
                     self.malformed += 1
                     continue
@@ -190,6 +188,7 @@ class PlantNode(WmdsNode):
         except can.CanInitializationError as exc:
             raise ConfigError([f'CAN bus {describe_bus(self.params)} refused: {exc}']) from exc
         self._rx = _FrameReader(self.bus, ids)
+        self._send_frame = frame_sender(self.bus)
         self._pending: list[tuple[float, CanFrame]] = []
         if self._bus_off:
             self._send_error_frame('bus_off')
@@ -335,11 +334,10 @@ class PlantNode(WmdsNode):
             self._report()
 
     def _send(self, frames: list[CanFrame]) -> None:
+        send = self._send_frame
         for f in frames:
-            msg = can.Message(arbitration_id=f.arbitration_id, data=f.data,
-                              is_extended_id=False)
             try:
-                self.bus.send(msg)
+                send(f.arbitration_id, f.data)
                 self._sent += 1
             except can.CanError as exc:
                 self._send_errors += 1

@@ -261,11 +261,13 @@ class ReadRequest:
         return self.period_ms == READ_STOP
 
 
+#: The :class:`Reg` of each known REGID: a dictionary look-up instead of an enum call
+#: (``Reg(reg)``) per decoded frame, which cost about a third of a reply's decoding.
+_REG_OF: dict[int, Reg] = {int(r): r for r in Reg}
+
+
 def _as_reg(reg: int) -> Reg | int:
-    try:
-        return Reg(reg)
-    except ValueError:
-        return reg
+    return _REG_OF.get(reg, reg)
 
 
 def register_info(reg: int) -> RegisterInfo:
@@ -276,10 +278,10 @@ def register_info(reg: int) -> RegisterInfo:
     UnknownRegisterError
         The REGID is not in :data:`REGISTERS`.
     """
-    try:
-        return REGISTERS[Reg(reg)]
-    except ValueError:
-        raise UnknownRegisterError(f'REGID 0x{reg:02X} is not a register of bamocar.md') from None
+    known = _REG_OF.get(reg)
+    if known is None:
+        raise UnknownRegisterError(f'REGID 0x{reg:02X} is not a register of bamocar.md')
+    return REGISTERS[known]
 
 
 def _check_regid(reg: int) -> None:
@@ -358,6 +360,11 @@ def encode_command(reg: int, value: int, width: int | None = None,
     return bytes([int(reg)]) + _value_bytes(reg, value, width, signed)
 
 
+#: Value width [bit] by DLC of a reply and of a command.
+_REPLY_WIDTHS = {4: 16, 6: 32}
+_COMMAND_WIDTHS = {3: 16, 5: 32}
+
+
 def _decode(data: bytes, lengths: dict[int, int], direction: str) -> RegValue:
     data = bytes(data)
     width = lengths.get(len(data))
@@ -386,7 +393,7 @@ def decode_command(data: bytes) -> RegValue:
     MalformedFrameError
         DLC is not 3 or 5.
     """
-    return _decode(data, {3: 16, 5: 32}, 'command')
+    return _decode(data, _COMMAND_WIDTHS, 'command')
 
 
 def encode_reply(reg: int, value: int, width: int | None = None,
@@ -419,7 +426,7 @@ def decode_reply(data: bytes) -> RegValue:
     MalformedFrameError
         DLC is not 4 or 6.
     """
-    return _decode(data, {4: 16, 6: 32}, 'reply')
+    return _decode(data, _REPLY_WIDTHS, 'reply')
 
 
 def encode_read_request(reg: int, period_ms: int = READ_ONCE) -> bytes:

@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import enum
 import math
 
@@ -82,8 +82,12 @@ class Feedback:
         return self.values[reg] if stamp is not None and stamp > t else None
 
     def copy(self) -> Feedback:
-        """Return an independent copy, for a snapshot taken under the node's lock."""
-        return replace(self, values=dict(self.values), stamps=dict(self.stamps))
+        """Return an independent copy, for a snapshot taken under the node's lock.
+
+        Every field by hand: ``dataclasses.replace`` cost about half of a snapshot.
+        """
+        return Feedback(self.values.copy(), self.stamps.copy(), self.last_reply,
+                        self.position_total, self.replies)
 
     @property
     def status(self) -> StatusFlag:

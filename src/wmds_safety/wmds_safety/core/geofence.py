@@ -28,16 +28,18 @@ False
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ['polygon_problems', 'polygon_from_flat', 'stopping_distance', 'point_in_polygon',
-           'segment_distance', 'segments_intersect', 'GeofenceResult', 'Geofence']
+           'polygon_edges', 'segment_distance', 'segments_intersect', 'GeofenceResult', 'Geofence']
 
 Point = tuple[float, float]
+#: An edge (x1, y1, x2, y2) [m].
+Edge = tuple[float, float, float, float]
 
 _EPS = 1e-12
 
@@ -134,12 +136,24 @@ def point_in_polygon(p: Point, vertices: NDArray[np.float64]) -> bool:
     vertices : NDArray[np.float64], shape (n, 2)
         The polygon's vertices in order [m].
     """
+    return _inside_edges(p, polygon_edges(vertices))
+
+
+def polygon_edges(vertices: NDArray[np.float64]) -> tuple[Edge, ...]:
+    """The edges (x1, y1, x2, y2) of a polygon of shape (n, 2) as Python floats [m].
+
+    Vertex i to vertex i + 1, the last back to the first; precomputed once, so the
+    checks per sample index no array and build no numpy scalar.
+    """
+    pts = [(float(x), float(y)) for x, y in np.asarray(vertices, dtype=np.float64)]
+    return tuple((*pts[i], *pts[(i + 1) % len(pts)]) for i in range(len(pts)))
+
+
+def _inside_edges(p: Point, edges: Sequence[Edge]) -> bool:
+    """:func:`point_in_polygon` on the polygon's :func:`polygon_edges`."""
     x, y = p
     inside = False
-    n = len(vertices)
-    for i in range(n):
-        x1, y1 = vertices[i]
-        x2, y2 = vertices[(i + 1) % n]
+    for x1, y1, x2, y2 in edges:
         if (y1 > y) != (y2 > y):
             x_cross = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
             if x < x_cross:
@@ -272,6 +286,7 @@ class Geofence:
     a_stop: float
     t_latency: float
     margin: float
+    _edges: tuple[Edge, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         flat = [float(v) for v in np.asarray(self.vertices, dtype=np.float64).ravel()]
@@ -284,6 +299,7 @@ class Geofence:
             problems.append(f'geofence_margin = {self.margin} m, must be >= 0')
         if problems:
             raise ValueError('; '.join(problems))
+        object.__setattr__(self, '_edges', polygon_edges(self.vertices))
 
     @classmethod
     def from_flat(cls, flat: Sequence[float], a_stop: float, t_latency: float,
@@ -293,13 +309,9 @@ class Geofence:
 
     def boundary_distance(self, a: Point, b: Point) -> float:
         """Shortest distance of segment ab to the polygon's boundary [m]."""
-        n = len(self.vertices)
         best = math.inf
-        for i in range(n):
-            c = (float(self.vertices[i, 0]), float(self.vertices[i, 1]))
-            j = (i + 1) % n
-            d = (float(self.vertices[j, 0]), float(self.vertices[j, 1]))
-            best = min(best, segment_distance(a, b, c, d))
+        for x1, y1, x2, y2 in self._edges:
+            best = min(best, segment_distance(a, b, (x1, y1), (x2, y2)))
         return best
 
     def check(self, position: Point, velocity: Point, extra_latency: float = 0.0
@@ -331,8 +343,8 @@ class Geofence:
             stop = (px + d * vx / speed, py + d * vy / speed)
         else:
             stop = (px, py)
-        start_inside = point_in_polygon((px, py), self.vertices)
-        stop_inside = point_in_polygon(stop, self.vertices)
+        start_inside = _inside_edges((px, py), self._edges)
+        stop_inside = _inside_edges(stop, self._edges)
         distance = self.boundary_distance((px, py), stop)
         path_inside = start_inside and stop_inside and distance > 0.0
         clearance = distance - self.margin if path_inside else -self.margin - distance

@@ -245,12 +245,13 @@ def bench_bridge(rounds: int) -> dict[str, float]:
 # --------------------------------------------------------------------------- watchdog
 def bench_watchdog(rounds: int) -> dict[str, float]:
     from wmds_common.core.profiles import load_profile
-    from wmds_safety.core.geofence import Geofence
-    from wmds_safety.core.supervision import OdomMonitor, OdomSample
+    from wmds_safety.core.state_machine import SafetyState
+    from wmds_safety.core.supervision import OdomMonitor, OdomSample, Supervisor
+    from wmds_safety.core.watchdog_config import make_geofence, make_supervision_config
 
     params = load_profile('prototype').for_node('watchdog')
-    fence = Geofence.from_flat(params['workspace_polygon'], params['stop_deceleration'],
-                               params['detection_latency'], params['geofence_margin'])
+    fence = make_geofence(params)
+    sv_config = make_supervision_config(params)
     cx, cy = fence.vertices.mean(axis=0)
     samples = []
     for k in range(2000):
@@ -272,7 +273,26 @@ def bench_watchdog(rounds: int) -> dict[str, float]:
             fence.check((s.x, s.y), s.velocity_odom, 0.003)
         return len(samples)
 
-    return {'OdomMonitor.on_odom + evaluate, per sample': _per_call(monitor, rounds),
+    def supervisor() -> int:
+        sv = Supervisor(sv_config, fence)
+        sv.heartbeats.set_graph(sv_config.expected_nodes)
+        for k, s in enumerate(samples):
+            t = s.t + 0.001
+            sv.loop.on_tick(t)
+            if k % 4 == 0:   # the heartbeats at 50 Hz
+                for node in sv_config.expected_nodes:
+                    sv.heartbeats.on_beat(node, t, t, 0.001)
+            if k % 10 == 0:   # /drive/status at 20 Hz, the relay's status at 50 Hz
+                for i in range(6):
+                    sv.drive.on_status(f'can_bridge/inverter{i}', 0, 'OK', t)
+            if k % 4 == 0:
+                sv.relay.on_status(True, False, t)
+            sv.odom.on_odom(s)
+            sv.evaluate(t, SafetyState.ARMED, 0.0)
+        return len(samples)
+
+    return {'Supervisor.evaluate (healthy, armed), per loop': _per_call(supervisor, rounds),
+            'OdomMonitor.on_odom + evaluate, per sample': _per_call(monitor, rounds),
             'Geofence.check': _per_call(check, rounds)}
 
 

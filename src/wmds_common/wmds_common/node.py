@@ -302,6 +302,7 @@ class WmdsNode(Node):
         self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self._sampled_group: SampledCallbackGroup | None = None
         super().__init__(name, **kwargs)
+        self._ros_clock = self.get_clock()
         specs = tuple(specs) + tuple(s for s in NODE_SPECS if s not in specs)
         self.specs = {spec.name: spec for spec in specs}
         self.params = declare_parameters(self, specs)
@@ -312,6 +313,19 @@ class WmdsNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._closed = False
+
+    def ros_now_ns(self) -> int:
+        """The node's ROS time now [ns], what ``get_clock().now().nanoseconds`` gives.
+
+        Without simulated time (the ROS clock's ``ros_time_is_active`` false, as the
+        graph runs) that clock reads the system clock, ``time.time_ns()``, which costs
+        a thirtieth of building rclpy's ``Time`` (0.07 against 2.5-3.7 µs here); with
+        simulated time, the clock itself.
+        """
+        clock = self._ros_clock
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds
+        return _time_ns()
 
     def create_timer(self, timer_period_sec: float, callback: Callable[[], Any],
                      callback_group: Any = None, clock: Clock | None = None,

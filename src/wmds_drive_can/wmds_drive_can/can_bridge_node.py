@@ -122,7 +122,7 @@ class CanBridgeNode(WmdsNode):
     # -- helpers -------------------------------------------------------------------------
 
     def _ros_now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.ros_now_ns() * 1e-9
 
     def _log_events(self) -> None:
         events = self.controller.events
@@ -317,7 +317,7 @@ class CanBridgeNode(WmdsNode):
         positions, velocities, efforts = joint_state(feedback, self.cfg)
         if any(p is None for p in positions) or any(v is None for v in velocities):
             return
-        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        sec, nanosec = divmod(self.ros_now_ns(), 1_000_000_000)
         self._joint_pub.publish(self._joint_encoder.encode(
             sec, nanosec, positions, velocities,  # type: ignore[arg-type]
             [0.0 if e is None else e for e in efforts]))

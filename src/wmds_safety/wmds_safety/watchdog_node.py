@@ -198,7 +198,7 @@ class WatchdogNode(WmdsNode):
     # ---------------------------------------------------------------- inputs
 
     def _ros_now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.ros_now_ns() * 1e-9
 
     def _take_inputs(self) -> None:
         """Take every heartbeat, status and odometry sample that came since the last take.
@@ -210,7 +210,7 @@ class WatchdogNode(WmdsNode):
         cannot move a receipt outside it).
         """
         t = time.monotonic()
-        ros_now_ns = self.get_clock().now().nanoseconds
+        ros_now_ns = self.ros_now_ns()
         since = max(0.0, t - self._last_take)
         self._last_take = t
         overflowed = []

@@ -200,7 +200,6 @@ class PlantNode(WmdsNode):
         self._sent = 0
         self._send_errors = 0
         self._ticks = 0
-        self._clock = self.get_clock()
         self._anchor = WallAnchor()
         self._dt_ns = int(round(self.dt * 1e9))
         self._t0_ns = -1  # the simulated time starts with the first tick [monotonic ns]
@@ -273,7 +272,7 @@ class PlantNode(WmdsNode):
     # ------------------------------------------------------------------ loop
     def _tick(self) -> None:
         mono_ns = time.monotonic_ns()
-        step_ns = self._anchor.update(mono_ns, self._clock.now().nanoseconds,
+        step_ns = self._anchor.update(mono_ns, self.ros_now_ns(),
                                       time.monotonic_ns())
         if step_ns:
             self._on_clock_step(step_ns)

@@ -237,7 +237,37 @@ def bench_bridge(rounds: int) -> dict[str, float]:
             status_key(fb, ctl, 2.0 + k * 1e-4)
         return 5000
 
-    return {'FeedbackStore.handle, per reply': _per_call(handle, rounds),
+    from wmds_drive_can.core.drive import Phase
+    from wmds_drive_can.core.wheel_cmd import WheelCommand
+    from wmds_drive_can.testing import locked_controller
+
+    enabled, t_locked = locked_controller()
+    enabled.phase = Phase.ENABLED   # as after the enable sequence (a bench, not a test)
+    enabled.t_enabled = t_locked
+    live = FeedbackStore(cfg.inverters)
+    for k in range(40):   # replies since the enable: status enabled, positions, speeds
+        tk = t_locked + 0.1 + 0.005 * k
+        for can_id, data in replies:
+            live.handle(can_id, bytes([data[0], 1 if data[0] == 0x40 else 0x10, 0, 0, 0, 0]),
+                        tk)
+    cmd = WheelCommand((10.0, -5.0, 3.0), (0.1, 0.0, -0.1), (0.0, 0.2, 0.0), 1.0)
+
+    def cycle() -> int:
+        t = t_locked + 0.3
+        for _ in range(2000):
+            t += 0.005
+            fb = live.snapshot()
+            enabled.command(cmd, t, 0.001)
+            enabled.setpoints(t, fb)
+            enabled.tick(t, False, fb)
+            enabled.repeat_due(t)
+            status_key(fb, enabled, t)
+        assert enabled.phase == Phase.ENABLED, enabled.events[-3:]
+        return 2000
+
+    return {'bridge cycle core (snapshot, command, setpoints, tick, status_key)':
+            _per_call(cycle, rounds),
+            'FeedbackStore.handle, per reply': _per_call(handle, rounds),
             'FeedbackStore.snapshot (6 inverters)': _per_call(snapshot, rounds),
             'status_key': _per_call(key, rounds)}
 

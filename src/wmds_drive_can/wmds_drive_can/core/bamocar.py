@@ -164,6 +164,11 @@ class StatusFlag(enum.IntFlag, boundary=enum.KEEP):
     BRAKE = 1 << 15
 
 
+#: :attr:`StatusFlag.ENABLED` as a plain int, for per-cycle bit tests (``word &
+#: StatusFlag.ENABLED`` builds a StatusFlag on every call).
+STATUS_ENABLED_BIT = int(StatusFlag.ENABLED)
+
+
 #: Status bits 17-28: limit and derating flags.
 LIMIT_FLAGS_MASK = ((1 << 29) - 1) ^ ((1 << 17) - 1)
 

@@ -22,7 +22,7 @@ import enum
 import math
 
 from . import bamocar
-from .bamocar import Reg, StatusFlag
+from .bamocar import Reg
 from .bridge_config import BridgeConfig
 from .feedback import Feedback, Frame, joint_state
 from .wheel_cmd import WheelCommand
@@ -411,8 +411,9 @@ class DriveController:
         off = []
         for inv, fb in zip(self.inv.inverters, feedback, strict=True):
             stamp = fb.stamps.get(Reg.STATUS, -math.inf)
-            if stamp > self.t_enabled + 0.5 * self.cfg['enable_confirm_timeout'] and (
-                    StatusFlag.ENABLED not in fb.status):
+            # bit 0 of 0x40 as an int: fb.status builds a StatusFlag per call
+            if stamp > self.t_enabled + 0.5 * self.cfg['enable_confirm_timeout'] and not (
+                    fb.values.get(Reg.STATUS, 0) & bamocar.STATUS_ENABLED_BIT):
                 off.append(inv.role)
             elif stamp <= self.t_enabled:
                 off.append(f'{inv.role} (no status since the enable)')

@@ -13,7 +13,7 @@ import math
 from typing import Any
 
 from . import bamocar
-from .bamocar import Reg, StatusFlag
+from .bamocar import Reg, STATUS_ENABLED_BIT, StatusFlag
 from .drive import DriveController, Phase
 from .feedback import Feedback
 
@@ -130,7 +130,7 @@ def status_key(feedback: Sequence[Feedback], controller: DriveController, t: flo
     key: list[Any] = [controller.phase]
     for fb in feedback:
         values = fb.values
-        enabled = bool(values.get(Reg.STATUS, 0) & StatusFlag.ENABLED)
+        enabled = bool(values.get(Reg.STATUS, 0) & STATUS_ENABLED_BIT)
         if math.isfinite(fb.last_reply):
             heard = 'silent' if t - fb.last_reply > reply_timeout else 'replying'
         else:

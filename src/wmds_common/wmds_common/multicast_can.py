@@ -75,7 +75,12 @@ read without blocking until empty (round robin), and only when all are empty doe
 the bus wait in ``epoll`` (one ``epoll`` object over all its sockets; its file
 descriptor is :meth:`fileno`, readable whenever a frame waits). Sending is one
 ``sendto`` on a non-blocking socket (it waits for ``timeout`` only if the socket's
-buffer is full).
+buffer is full). Beside python-can's ``recv`` and ``send``, the bus takes and gives a
+frame as its fields (:meth:`WmdsMulticastBus.recv_fields`,
+:meth:`WmdsMulticastBus.send_data`: the same datagrams, filters and errors): the
+plant and the bridge read and send every frame of their cycle so
+(:class:`wmds_common.canbus.WaitingFrames`, :func:`wmds_common.canbus.frame_sender`),
+without the :class:`can.Message` that costs about a microsecond a frame.
 
 Limits
 ------

@@ -28,7 +28,6 @@ import math
 import sys
 import time
 
-import can
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -93,7 +92,7 @@ class CanBridgeNode(WmdsNode):
         self._events_logged = 0
         self._link_was_down = False   # the bus failed since the last start-up writes
         self.link = CanLink(self.params, [inv.tx_id for inv in self.cfg.inverters.inverters],
-                            self._on_frame, self._ros_now, self.params['bus_retry_min'],
+                            self._store.handle, self._ros_now, self.params['bus_retry_min'],
                             self.params['bus_retry_max'])
         self.get_logger().info(
             f'CAN bus {describe_bus(self.params)}, steer_mode {self.params["steer_mode"]}, '
@@ -123,12 +122,7 @@ class CanBridgeNode(WmdsNode):
     # -- helpers -------------------------------------------------------------------------
 
     def _ros_now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _on_frame(self, arrival: float, msg: can.Message) -> None:
-        """From the cycle's :meth:`CanLink.receive`: decode and store (never raises)."""
-        self._store.handle(msg.arbitration_id, bytes(msg.data), arrival,
-                           msg.is_remote_frame, msg.is_extended_id, msg.is_error_frame)
+        return self.ros_now_ns() * 1e-9
 
     def _log_events(self) -> None:
         events = self.controller.events
@@ -323,7 +317,7 @@ class CanBridgeNode(WmdsNode):
         positions, velocities, efforts = joint_state(feedback, self.cfg)
         if any(p is None for p in positions) or any(v is None for v in velocities):
             return
-        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        sec, nanosec = divmod(self.ros_now_ns(), 1_000_000_000)
         self._joint_pub.publish(self._joint_encoder.encode(
             sec, nanosec, positions, velocities,  # type: ignore[arg-type]
             [0.0 if e is None else e for e in efforts]))

@@ -38,7 +38,7 @@ def test_participants_joining_an_armed_session_trip_nothing(tmp_path: Path) -> N
     def attempt(number: int) -> tuple[int, str, JoinTrials, Path]:
         env = graph_env(unique_domain_id())
         bag = tmp_path / f'joins_{number}.mcap'
-        joins = JoinTrials(JOINS, env)
+        joins = JoinTrials(JOINS, env, list_time=2.0)   # discovery of the graph: 2 s
         # the T-junction, then the base stands armed until SESSION_S from its start: the
         # five joins take 25-55 s here (a joiner's Python and rclpy start-up included)
         session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',

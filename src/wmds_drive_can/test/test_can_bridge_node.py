@@ -64,6 +64,11 @@ SET_TIMEOUT = bamocar.encode_command(Reg.CAN_TIMEOUT, TIMEOUT_MS)
 POLLS = (bytes.fromhex('3d4a00'), bytes.fromhex('3d4b00'))
 
 
+def _last_write(responder: InverterBus, i: int) -> bytes | None:
+    """The last frame inverter ``i`` got other than a poll (the polls run on their own)."""
+    return next((d for _, d in reversed(responder.frames(i)) if d not in POLLS), None)
+
+
 def _vcan_available() -> bool:
     return Path('/sys/class/net/vcan0').exists()
 
@@ -183,7 +188,7 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
             expected = [LOCK] + [bamocar.encode_read_request(reg, period) for reg, period in
                                  zip(FEEDBACK, PERIODS, strict=True)] + [SET_TIMEOUT]
             assert got == expected, f'inverter {i}: start-up frames {[g.hex() for g in got]}'
-        assert _wait(lambda: all(responder.frames(i)[-1][1] == ZERO for i in range(6)))
+        assert _wait(lambda: all(_last_write(responder, i) == ZERO for i in range(6)))
         # Until /safety/stop arrives the bridge stays locked (stop is taken as true).
         assert _wait(lambda: len(_statuses(probe)) == 6)
         assert all(_values(s)['enabled'] == 'false' for s in _statuses(probe).values())
@@ -211,7 +216,7 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
             assert _wait(lambda i=i, k=k: len(responder.frames(i)) > k + 1)
             # (its register; the value is zero when the command was stale at that moment)
             assert responder.frames(i)[k + 1][1][0] == _setpoint(i)[0]
-            assert _wait(lambda i=i: responder.frames(i)[-1][1] == _setpoint(i))
+            assert _wait(lambda i=i: _last_write(responder, i) == _setpoint(i))
             times = [t for t, d in responder.frames(i)[start:]
                      if d[0] != Reg.TORQUE_SETPOINT and d not in POLLS]
             spacing = min(b - a for a, b in zip(times[:5], times[1:6], strict=True))
@@ -237,7 +242,7 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
         n_diag = len(probe.messages(DIAGNOSTICS))
         assert _wait(lambda: any('cmd_stale' in s.message or 'wheel_cmd' in s.message
                                  for s in _bridge_diag(probe, n_diag) if s.level == b'\x02'))
-        assert _wait(lambda: responder.frames(0)[-1][1] == ZERO)
+        assert _wait(lambda: _last_write(responder, 0) == ZERO)
         assert _wait(lambda: len([t for t, _ in responder.frames(0) if t > quiet]) > 20)
         window = [(t, d) for t, d in responder.frames(0) if t > quiet]
         rate = (len(window) - 1) / (window[-1][0] - window[0][0])
@@ -245,7 +250,7 @@ def test_startup_enable_setpoints_stop_and_orderly_shutdown(
               f'(min_rate {TIMING["min_rate"]:g} Hz)')
         assert all(d == ZERO for _, d in window if d not in POLLS), (
             [d.hex() for _, d in window if d != ZERO], bridge.output())
-        assert responder.frames(3)[-1][1] == _setpoint(3)   # steer holds its last angle
+        assert _last_write(responder, 3) == _setpoint(3)   # steer holds its last angle
 
         # /safety/stop true: torque 0, then lock.
         marks = [len(responder.frames(i)) for i in range(6)]
@@ -353,13 +358,13 @@ def test_stale_command_stamp_gives_zero_torque_and_error(
     try:
         probe.publisher(SAFETY_STOP, Bool, LATCHED_QOS).publish(Bool(data=False))
         assert _wait(lambda: all(d.enabled for d in responder.devices)), bridge.output()
-        assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
+        assert _wait(lambda: _last_write(responder, 2) == _setpoint(2))
         stream.stamp_offset = 4.0 * TIMING['cmd_timeout']   # stale on arrival (200 ms)
         assert _wait(lambda: any(s.level == b'\x02' and 'on arrival' in s.message
                                  for s in _bridge_diag(probe)))
-        assert _wait(lambda: responder.frames(2)[-1][1] == ZERO)
+        assert _wait(lambda: _last_write(responder, 2) == ZERO)
         stream.stamp_offset = 0.0
-        assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
+        assert _wait(lambda: _last_write(responder, 2) == _setpoint(2))
     finally:
         stream.stop()
         code = bridge.stop(10.0 * SCALE)
@@ -397,13 +402,13 @@ def test_bad_wheel_cmd_is_refused_with_an_error_and_zero_torque(
         assert _wait(lambda: all(d.enabled for d in responder.devices)), bridge.output()
         for spoil, text in ((_nan_effort, 'must be finite'), (_wrong_names, 'names ='),
                             (_short, '5 positions'), (_malformed, 'JointState')):
-            assert _wait(lambda: responder.frames(2)[-1][1] == _setpoint(2))
+            assert _wait(lambda: _last_write(responder, 2) == _setpoint(2))
             n_diag = len(probe.messages(DIAGNOSTICS))
             stream.spoil = spoil
             assert _wait(lambda text=text, n=n_diag: any(
                 s.level == b'\x02' and 'refused' in s.message and text in s.message
                 for s in _bridge_diag(probe, n))), (text, bridge.output())
-            assert _wait(lambda: responder.frames(2)[-1][1] == ZERO), text
+            assert _wait(lambda: _last_write(responder, 2) == ZERO), text
             stream.spoil = None
     finally:
         stream.stop()

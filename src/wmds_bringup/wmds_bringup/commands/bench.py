@@ -238,9 +238,9 @@ def measure_floor(rate: float, duration: float, env: Mapping[str, str], priority
         procs = _start_floor(rate, env, out, priority)
         try:
             time.sleep(2.0)  # discovery of the source's stream
-            wall0 = time.time()
+            wall0, t0 = time.time(), time.monotonic()
             time.sleep(duration)
-            wall1 = time.time()
+            wall1, t1 = time.time(), time.monotonic()
         finally:
             _stop_processes(procs)
         stalls, _ = split([s for s in monitor.stalls() if wall0 <= s.end and s.start <= wall1])
@@ -257,7 +257,8 @@ def measure_floor(rate: float, duration: float, env: Mapping[str, str], priority
     missed, _, gaps = missed_cycles(arrivals, 1.0 / rate, wall0, wall1)
     figures['floor_missed_cycles'] = missed
     figures['floor_missed_cycles_in_platform_stalls'] = missed_in_stalls(gaps, stalls)
-    figures['floor_window_s'] = wall1 - wall0
+    # the window's length from the monotonic clock (the wall clock may be slewed meanwhile)
+    figures['floor_window_s'] = t1 - t0
     return figures
 
 

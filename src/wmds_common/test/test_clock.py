@@ -70,3 +70,41 @@ def test_stamps_before_the_first_reading_and_bad_settings_are_refused() -> None:
         WallAnchor().wall_ns(0)
     with pytest.raises(ValueError, match='must be positive'):
         WallAnchor(tolerance_ns=0)
+
+
+class _Clocks:
+    """Monotonic and system readings a test scripts: each read takes the next value."""
+
+    def __init__(self, mono: list[int], wall: list[int]) -> None:
+        self.mono, self.wall = iter(mono), iter(wall)
+
+    def read_mono(self) -> int:
+        return next(self.mono)
+
+    def read_wall(self) -> int:
+        return next(self.wall)
+
+
+def test_settle_skips_preempted_readings_so_the_stamps_never_step_back() -> None:
+    """The trip it prevents: a loaded start-up preempted the plant for 6 ms between its
+    first reads; the next tick's good reading mended the offset by -3 ms, and two
+    /wmds/odom samples were stamped out of order (the watchdog refused the second)."""
+    a = WallAnchor(max_bracket_ns=200_000)
+    clocks = _Clocks(mono=[0, 6 * MS, 10 * MS, 10 * MS + 1000],
+                     wall=[500 * S + 6 * MS, 500 * S + 10 * MS])
+    assert a.settle(clocks.read_mono, clocks.read_wall) == 2
+    assert a.settled and a.wall_ns(20 * MS) == 500 * S + 20 * MS - 500
+    # a settled anchor: nothing read, nothing changed
+    assert a.settle(clocks.read_mono, clocks.read_wall, tries=1) == 0
+    assert a.wall_ns(20 * MS) == 500 * S + 20 * MS - 500
+    # the next good reading in a tick: no step
+    assert a.update(S, 501 * S, S + 1000) == 0 and a.steps == 0
+
+
+def test_settle_gives_up_after_its_tries_and_the_first_good_update_mends() -> None:
+    a = WallAnchor(max_bracket_ns=200_000)
+    clocks = _Clocks(mono=[0, 60 * MS, 100 * MS, 160 * MS], wall=[500 * S, 500 * S + 100 * MS])
+    assert a.settle(clocks.read_mono, clocks.read_wall, tries=2) == 2
+    assert not a.settled and a.wall_ns(130 * MS) == 500 * S + 100 * MS
+    assert a.update(S, 501 * S, S + 1000) == 30 * MS - 500
+    assert a.settled

@@ -201,6 +201,8 @@ class PlantNode(WmdsNode):
         self._send_errors = 0
         self._ticks = 0
         self._anchor = WallAnchor()
+        # the offset from a reading no preemption spoilt, before the first stamp
+        self._anchor.settle(time.monotonic_ns, self.ros_now_ns)
         self._dt_ns = int(round(self.dt * 1e9))
         self._t0_ns = -1  # the simulated time starts with the first tick [monotonic ns]
         self._timer = self.create_timer(1.0 / self.params['step_timer_rate'], self._tick)

@@ -14,6 +14,8 @@ the two current and reports its steps:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 __all__ = ['LOGGED_STEP_NS', 'WallAnchor', 'describe_step']
 
 #: A step of the system clock this large [ns] is logged; smaller ones are counted.
@@ -32,7 +34,8 @@ class WallAnchor:
     readings (:meth:`update`). The first reading sets the offset; a later one whose
     bracket is wider than ``max_bracket_ns`` is skipped, since a preemption between
     the reads would make it wrong (a wrong first offset is mended by the first
-    good reading, which differs from it by more than the tolerance). The offset
+    good reading, which differs from it by more than the tolerance; :meth:`settle`
+    before the first stamp spares the stamps that step). The offset
     is replaced when a reading differs from it by more than ``tolerance_ns``,
     which is below the plant's sensor period, so that a slewed clock's small
     corrections keep the stamps in order.
@@ -52,6 +55,8 @@ class WallAnchor:
         self.tolerance_ns = tolerance_ns
         self.max_bracket_ns = max_bracket_ns
         self.offset_ns: int | None = None
+        #: Whether a reading within ``max_bracket_ns`` has set the offset (see :meth:`settle`).
+        self.settled = False
         #: Re-anchorings after the first reading, and the largest of their steps [ns].
         self.steps = 0
         self.largest_step_ns = 0
@@ -65,7 +70,10 @@ class WallAnchor:
         offset = wall_ns - (mono_before_ns + bracket // 2)
         if self.offset_ns is None:
             self.offset_ns = offset
+            self.settled = 0 <= bracket <= self.max_bracket_ns
             return 0
+        if not self.settled and 0 <= bracket <= self.max_bracket_ns:
+            self.settled = True
         if bracket < 0 or bracket > self.max_bracket_ns:
             return 0
         step = offset - self.offset_ns
@@ -75,6 +83,30 @@ class WallAnchor:
         self.steps += 1
         self.largest_step_ns = max(self.largest_step_ns, abs(step))
         return step
+
+    def settle(self, read_mono_ns: Callable[[], int], read_wall_ns: Callable[[], int],
+               tries: int = 1000) -> int:
+        """Take readings until one within ``max_bracket_ns`` has set the offset.
+
+        Before the first stamp: a first reading with a wide bracket (the process
+        preempted between the reads, as at a loaded start-up) would be mended by the
+        next good one, and the stamps would step by the error, back in time when the
+        first offset was too large: a consumer refuses such a stamp as out of order.
+        Returns the readings taken (0 when settled already); after ``tries`` the
+        offset is the last reading's and :attr:`settled` false (the next good reading
+        mends it).
+        """
+        if self.settled:
+            return 0
+        for n in range(1, tries + 1):
+            before = read_mono_ns()
+            wall = read_wall_ns()
+            after = read_mono_ns()
+            if 0 <= after - before <= self.max_bracket_ns or n == tries:
+                self.offset_ns = None
+                self.update(before, wall, after)
+                return n
+        return tries
 
     def wall_ns(self, mono_ns: int) -> int:
         """The system-clock time [ns] of monotonic time ``mono_ns``."""

@@ -5,8 +5,8 @@ and says:
 
 - a node crashes during a session: the runner names it, stops the rest in order
   and exits non-zero;
-- Ctrl-C during the manoeuvre: every node stopped in order, cleanly, the bag
-  finalised with the relay open;
+- Ctrl-C or a hang-up during the manoeuvre: every node stopped in order, cleanly,
+  the bag finalised with the relay open; the same when the runner's output closes;
 - a node refuses its configuration at start-up: named, non-zero, nothing armed;
 - a bad argument: refused before anything starts.
 """
@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import selectors
 import signal
+import subprocess
+import time
+from typing import IO
+import uuid
 
 import pytest
-from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, run_wmds,
-                                        start_wmds, tolerant_profile)
-from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
+from wmds_bringup.graph_testing import (read_bag, rerun_after_platform_stalls, RUN_ID_ENV,
+                                        run_wmds, Session, start_wmds, tolerant_profile,
+                                        wmds_command)
+from wmds_common.testing import graph_env, pid_gone, unique_can_channel, unique_domain_id
 
 ALL_NODES = ('vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog', 'plant',
              'recorder')
@@ -69,7 +75,9 @@ def test_a_node_crash_during_the_session_is_named_and_fails_the_run(victim: str,
 
 @pytest.mark.graph
 @pytest.mark.slow
-def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGHUP], ids=['ctrl_c', 'hangup'])
+def test_ctrl_c_during_the_manoeuvre_stops_in_order(sig: signal.Signals, tmp_path: Path) -> None:
+    """Ctrl-C, and a hang-up (the terminal gone with its SSH connection) the same way."""
     profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
 
     def attempt(number: int) -> tuple[int, Path, list[str]]:
@@ -80,13 +88,14 @@ def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
                               '--can-channel', unique_can_channel()], _env())
         try:
             if session.wait_for_line('manoeuvre started', 240):
-                session.proc.send_signal(signal.SIGINT)
+                session.proc.send_signal(sig)
             return session.wait(180), bag, session.lines
         finally:
             session.stop()   # the runner and every node it started, bounded
     code, bag, lines = rerun_after_platform_stalls(attempt, lambda r: '\n'.join(r[2]))
     output = '\n'.join(lines)
     assert code == 130, output
+    assert f'{sig.name} received: stopping in order' in output, output
     stops = [line for line in lines if '] stopped ' in line]
     order = [line.rsplit(' ', 1)[1] for line in stops]
     assert order == ['vehicle_input', 'mca', 'motion_control', 'can_bridge', 'watchdog',
@@ -97,6 +106,60 @@ def test_ctrl_c_during_the_manoeuvre_stops_in_order(tmp_path: Path) -> None:
     topics = read_bag(bag)
     assert topics['/safety/relay_closed'][-1][1].data is False
     assert topics['/safety/stop'][-1][1].data is True
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_a_closed_output_stops_the_session_in_order_and_no_node_outlives_it(
+        tmp_path: Path) -> None:
+    """``wmds run | head``: the runner's output closes mid-session. The runner stops the
+    graph in order (the relay open), says why on stderr, and leaves no node running."""
+    profile = tolerant_profile(tmp_path)  # functional: see wmds_bringup.graph_testing
+
+    def attempt(number: int) -> tuple[int, str, str, dict[str, int], Path]:
+        bag = tmp_path / f'session_{number}.mcap'
+        run_id = uuid.uuid4().hex
+        proc = subprocess.Popen(
+            wmds_command('run', '--profile', str(profile), '--maneuver', 't_junction',
+                         '--scaling', '0.5', '--record', str(bag), '--duration', '60',
+                         '--can-channel', unique_can_channel()),
+            env={**_env(), RUN_ID_ENV: run_id}, text=True, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, start_new_session=True)
+        session = Session(proc, run_id=run_id)
+        try:
+            assert proc.stdout is not None and proc.stderr is not None
+            seen = _read_until(proc.stdout, 'manoeuvre started', 240.0)
+            nodes = session.children()
+            proc.stdout.close()
+            code = proc.wait(180)
+            return code, seen, proc.stderr.read(), nodes, bag
+        finally:
+            session.stop()   # the runner and every node it started, bounded
+    code, seen, errors, nodes, bag = rerun_after_platform_stalls(
+        attempt, lambda r: r[1] + r[2])
+    assert 'manoeuvre started' in seen, seen + errors
+    assert set(nodes) == set(ALL_NODES), nodes
+    assert code == 130, seen + errors
+    assert 'output lost (BrokenPipeError' in errors and 'stopping in order' in errors, errors
+    # every node had ended when the runner had (Session.stop found nothing to stop)
+    assert all(pid_gone(pid) for pid in nodes.values()), nodes
+    topics = read_bag(bag)
+    assert topics['/safety/relay_closed'][-1][1].data is False
+    assert topics['/safety/stop'][-1][1].data is True
+
+
+def _read_until(stream: IO[str], text: str, timeout: float) -> str:
+    """Lines of ``stream`` until one contains ``text``, the stream ends or ``timeout`` [s]."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout
+    with selectors.DefaultSelector() as sel:
+        sel.register(stream, selectors.EVENT_READ)
+        while time.monotonic() < deadline and sel.select(deadline - time.monotonic()):
+            line = stream.readline()
+            lines.append(line)
+            if not line or text in line:
+                break
+    return ''.join(lines)
 
 
 @pytest.mark.graph

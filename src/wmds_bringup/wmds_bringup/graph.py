@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+import contextlib
 import enum
 import os
 from pathlib import Path
@@ -352,6 +353,8 @@ class GraphRunner:
         self.env = dict(os.environ if env is None else env)
         self.env.setdefault('PYTHONUNBUFFERED', '1')
         self.out = out or sys.stdout
+        #: Why the output failed (then the session stops in order), None while it works.
+        self.output_lost: str | None = None
         self.prefixes = dict(prefixes or {})
         self.use_ros2_cli = use_ros2_cli
         self.startup_timeout = startup_timeout
@@ -366,7 +369,7 @@ class GraphRunner:
         self._stopping: set[str] = set()
         self._second_interrupt = False
         self._width = max(len(n) for n in plan.names)
-        self._print_lock = threading.Lock()
+        self._print_lock = threading.RLock()   # a signal handler may say while a line is out
         self._t0 = time.monotonic()
         self._profile_sections: dict[str, dict[str, Any]] | None = None
 
@@ -374,17 +377,36 @@ class GraphRunner:
 
     def say(self, text: str) -> None:
         """Print one line of the runner's own."""
-        with self._print_lock:
-            print(f'[{"wmds run":<{self._width}}] {text}', file=self.out, flush=True)
+        self._write(f'[{"wmds run":<{self._width}}] {text}')
         self.result.events.append((time.monotonic(), text))
 
     def _printer(self, name: str) -> Callable[[str], None]:
         def show(line: str) -> None:
-            if self.quiet_nodes:
-                return
-            with self._print_lock:
-                print(f'[{name:<{self._width}}] {line}', file=self.out, flush=True)
+            if not self.quiet_nodes:
+                self._write(f'[{name:<{self._width}}] {line}')
         return show
+
+    def _write(self, line: str) -> None:
+        """One line to the output; when it is gone, stop the session in order.
+
+        The output is the operator's view of the session: when it fails (a closed
+        pipe, ``wmds run | head``, a terminal gone with its SSH connection), the
+        session is stopped as on Ctrl-C, silently, instead of the runner dying
+        with its nodes left running, armed.
+        """
+        with self._print_lock:
+            if self.output_lost is not None:
+                return
+            try:
+                print(line, file=self.out, flush=True)
+                return
+            except (OSError, ValueError) as exc:   # ValueError: the file was closed
+                self.output_lost = f'{type(exc).__name__}: {exc}'
+        text = f'output lost ({self.output_lost}): stopping in order'
+        self.result.events.append((time.monotonic(), text))
+        with contextlib.suppress(OSError, ValueError):
+            print(f'wmds run: {text}', file=sys.stderr, flush=True)
+        self.interrupt()
 
     # -- the session --------------------------------------------------------------------
 

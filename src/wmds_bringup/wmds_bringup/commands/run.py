@@ -149,13 +149,18 @@ def build_session(args: argparse.Namespace) -> tuple[Any, Path]:
 
 @contextlib.contextmanager
 def interrupts_to(runner: Any) -> Iterator[None]:
-    """While inside, SIGINT and SIGTERM ask ``runner`` to stop in order."""
+    """While inside, SIGINT, SIGTERM and SIGHUP ask ``runner`` to stop in order.
+
+    SIGHUP: the terminal is gone (an SSH connection dropped); its default action
+    would end the runner at once and leave the nodes running.
+    """
     def handler(signum: int, frame: object) -> None:
         runner.say(f'{signal.Signals(signum).name} received: stopping in order '
                    '(again to shorten the waits)')
         runner.interrupt()
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM,
+                                                    signal.SIGHUP)}
     try:
         yield
     finally:

@@ -22,8 +22,8 @@ own on its own context (the domain is the environment's ``ROS_DOMAIN_ID``).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 import contextlib
+from dataclasses import dataclass, field
 import enum
 import os
 from pathlib import Path

@@ -86,10 +86,13 @@ class _Clocks:
 
 
 def test_settle_skips_preempted_readings_so_the_stamps_never_step_back() -> None:
-    """The hazard: a loaded start-up preempts the plant for 6 ms between its first reads;
+    """Settle takes the first unspoilt reading: no stamp steps back after it.
+
+    The hazard: a loaded start-up preempts the plant for 6 ms between its first reads;
     the next tick's good reading would mend the offset by -3 ms, more than the time
     between two samples of one tick, and the watchdog would refuse the second
-    /wmds/odom stamp as out of order."""
+    /wmds/odom stamp as out of order.
+    """
     a = WallAnchor(max_bracket_ns=200_000)
     clocks = _Clocks(mono=[0, 6 * MS, 10 * MS, 10 * MS + 1000],
                      wall=[500 * S + 6 * MS, 500 * S + 10 * MS])

@@ -159,8 +159,8 @@ def interrupts_to(runner: Any) -> Iterator[None]:
                    '(again to shorten the waits)')
         runner.interrupt()
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM,
-                                                    signal.SIGHUP)}
+    handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.signal(s, handler) for s in handled}
     try:
         yield
     finally:

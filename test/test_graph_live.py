@@ -38,7 +38,9 @@ from wmds_mca.core.maneuvers import generate, sample
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 SCALING = 0.5            # as test_graph_session's T-junction: inside the prototype's hall
-DURATION = 40.0
+#: Session length from the manoeuvre start [s]: the sender's 8.5 s (10.5 s with the pause)
+#: after its start-up, the evaluation's spans, and a margin; the base need not be home.
+DURATION = 18.0
 SEND_RATE = 100.0
 JITTER = 0.005
 LOSS = 0.02

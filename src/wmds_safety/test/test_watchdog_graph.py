@@ -31,6 +31,7 @@ from wmds_common.process import NodeProcess
 from wmds_common.testing import Probe
 from wmds_common.topics import (
     DIAGNOSTICS,
+    DRIVE_STATUS,
     LATCHED_QOS,
     ODOM,
     RELAY_CLOSED,
@@ -78,6 +79,7 @@ class Graph:
         self.relay_closed = probe.subscribe(RELAY_CLOSED, Bool, LATCHED_QOS)
         self.diagnostics = probe.subscribe(DIAGNOSTICS, DiagnosticArray, 100)
         self.odom = probe.subscribe(ODOM, Odometry)
+        probe.subscribe(DRIVE_STATUS, DiagnosticArray)
 
     def start(self, nodes: list[str], **watchdog: Any) -> None:
         """Start the plant first and the rest once it beats (as ``wmds run`` does).
@@ -131,12 +133,21 @@ class Graph:
     def call(self, name: str) -> Any:
         return self.probe.call(Trigger, name, timeout=20.0)
 
-    def arm(self, timeout: float = 90.0, settle: float = 3.0) -> None:
-        """Arm and stay armed for ``settle`` s (> the bridge's enable_confirm_timeout).
+    def drive_enabled(self) -> bool:
+        """Every inverter 'enabled' in the latest /drive/status of the bridge."""
+        msgs = self.probe.messages(DRIVE_STATUS)
+        return bool(msgs) and bool(msgs[-1].status) and all(
+            {kv.key: kv.value for kv in st.values}.get('enabled') == 'true'
+            for st in msgs[-1].status)
 
-        A loaded machine may flicker a check or fail the bridge's enable sequence:
-        such an attempt is reset and repeated until ``timeout``; what happened is
-        kept for the failure message.
+    def arm(self, timeout: float = 90.0, settle: float = 0.5) -> None:
+        """Arm; with a bridge, until it says every inverter enabled; then ``settle`` s more.
+
+        The bridge's status says enabled once the inverters confirmed the enable, so
+        its enable_confirm_timeout can no longer trip the session after it. A loaded
+        machine may flicker a check or fail the bridge's enable sequence: such an
+        attempt is reset and repeated until ``timeout``; what happened is kept for
+        the failure message.
         """
         deadline = time.monotonic() + timeout
         attempts: list[str] = []
@@ -154,9 +165,13 @@ class Graph:
                 attempts.append(response.message)
                 time.sleep(0.5)
                 continue
+            enabled = 'can_bridge' not in self.procs or self.probe.wait_for(
+                self.drive_enabled, 3.0 * NODE_OVERRIDES['can_bridge']['enable_confirm_timeout'])
             time.sleep(settle)
             s = self.state()
-            if s['state'] == 'ARMED' and s['relay_closed'] == 'true':
+            if not enabled:
+                attempts.append(f'{s["state"]}: the bridge did not say every inverter enabled')
+            elif s['state'] == 'ARMED' and s['relay_closed'] == 'true':
                 assert self.probe.wait_latest(self.stops, lambda m: m.data is False, 10.0)
                 return
             attempts.append(f'{s["state"]}: {s["trip_message"]}')

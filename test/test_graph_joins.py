@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+import signal
 import time
 
 import pytest
@@ -28,8 +29,9 @@ from wmds_common.testing import graph_env, unique_can_channel, unique_domain_id
 
 #: Participants joining and leaving the armed session, one after the other.
 JOINS = 5
-#: The session's length from the manoeuvre's start [s]: room for the joins.
-SESSION_S = 75
+#: The session's longest length from the manoeuvre's start [s]: room for the joins; the
+#: test stops it once they are done.
+SESSION_S = 120
 
 
 @pytest.mark.graph
@@ -39,8 +41,8 @@ def test_participants_joining_an_armed_session_trip_nothing(tmp_path: Path) -> N
         env = graph_env(unique_domain_id())
         bag = tmp_path / f'joins_{number}.mcap'
         joins = JoinTrials(JOINS, env, list_time=2.0)   # discovery of the graph: 2 s
-        # the T-junction, then the base stands armed until SESSION_S from its start: the
-        # five joins take 25-55 s here (a joiner's Python and rclpy start-up included)
+        # the T-junction, then the base stands armed until the joins are done: the five
+        # take 25-55 s here (a joiner's Python and rclpy start-up included)
         session = start_wmds(['run', '--maneuver', 't_junction', '--scaling', '0.5',
                               '--duration', str(SESSION_S),
                               '--record', str(bag), '--can-channel', unique_can_channel()],
@@ -53,14 +55,17 @@ def test_participants_joining_an_armed_session_trip_nothing(tmp_path: Path) -> N
                        and session.proc.poll() is None and time.monotonic() < deadline):
                     time.sleep(0.2)
                 joins.stop()
+                # the joins are done: the session need not stand armed any longer
+                session.proc.send_signal(signal.SIGINT)
             return session.wait(240), session.output(), joins, bag
         finally:
             joins.stop()
             session.stop()
 
     code, output, joins, bag = rerun_after_platform_stalls(attempt, lambda r: r[1])
-    assert code == 0, output
-    assert 'session ended without a trip' in output, output
+    # stopped by the test's Ctrl-C once the joins were done, and not by a trip before
+    assert code == 130 and 'session failed: interrupted' in output, output
+    assert 'session TRIPPED' not in output and 'watchdog TRIPPED:' not in output, output
     assert not joins.problems, joins.problems
     assert len(joins.trials) == JOINS, (joins.trials, output)
     for trial in joins.trials:

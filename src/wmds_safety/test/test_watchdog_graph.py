@@ -44,6 +44,9 @@ from wmds_safety.testing import GraphFeeder, state_values, TOLERANT
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 PROFILE = resolve_profile('prototype')
+#: How long the watchdog must have been ready, without a break, before a test arms it [s]
+#: (as wmds_bringup.graph.READY_SETTLE for wmds run).
+READY_SETTLE = 1.0
 #: Module time-out of plant and watchdog alike (the plant emulates the module).
 RELAY_TIMEOUT_MS = 200.0
 #: Stream time-outs of the other nodes, raised for a loaded test machine.
@@ -151,15 +154,25 @@ class Graph:
         """
         deadline = time.monotonic() + timeout
         attempts: list[str] = []
+        ready_since: float | None = None
         while time.monotonic() < deadline:
             s = self.state()
             if s.get('state') == 'TRIPPED':
                 self.call('/safety/reset')
+                ready_since = None
                 time.sleep(0.5)
                 continue
             if s.get('ready') != 'true':
+                ready_since = None
                 time.sleep(0.1)
                 continue
+            # ready for READY_SETTLE without a break, as wmds run arms: a node's first
+            # ERROR (mca: no /wmds/odom yet) may reach the watchdog just after it was ready
+            ready_since = time.monotonic() if ready_since is None else ready_since
+            if time.monotonic() - ready_since < READY_SETTLE:
+                time.sleep(0.1)
+                continue
+            ready_since = None
             response = self.call('/safety/arm')
             if not response.success:
                 attempts.append(response.message)
@@ -171,7 +184,8 @@ class Graph:
             s = self.state()
             if not enabled:
                 attempts.append(f'{s["state"]}: the bridge did not say every inverter enabled')
-            elif s['state'] == 'ARMED' and s['relay_closed'] == 'true':
+                continue
+            if s['state'] == 'ARMED' and s['relay_closed'] == 'true':
                 assert self.probe.wait_latest(self.stops, lambda m: m.data is False, 10.0)
                 return
             attempts.append(f'{s["state"]}: {s["trip_message"]}')

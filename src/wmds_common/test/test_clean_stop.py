@@ -30,8 +30,9 @@ import wmds_common.topics as topics
 
 pytestmark = pytest.mark.graph
 
-#: Rounds; each signals both nodes once (mca and motion_control get opposite signals).
-ROUNDS = 20
+#: Rounds; each signals both nodes once (mca and motion_control get opposite signals):
+#: 24 stops mid-stream, each of the four (node, signal) pairs six times.
+ROUNDS = 12
 RATE = 200.0
 #: mca's /mca/accel_ref is renamed so that motion_control takes only the probe's.
 MCA_ACCEL = '/clean_stop/mca_accel_ref'

@@ -150,8 +150,7 @@ def bench_bus(rounds: int) -> dict[str, float]:
 def _sim_inputs(steps: int) -> list[list]:
     sys.path.insert(0, str(ROOT / 'src' / 'wmds_sim' / 'test'))
     from sim_helpers import keepalive
-    from sim_reference import ENABLE, FEEDBACK, RX_DRIVE, RX_STEER
-    from wmds_sim.core.types import CanFrame
+    from sim_reference import setpoint_frames, start_frames
 
     out = []
     for k in range(steps):
@@ -159,19 +158,9 @@ def _sim_inputs(steps: int) -> list[list]:
         if k % 20 == 0:
             frames.append(keepalive(k // 20 + 1))
         if k == 0:
-            frames += [CanFrame(rx, d) for rx in RX_DRIVE + RX_STEER for d in ENABLE]
-            frames += [CanFrame(rx, bytes([0x3D, reg, ms])) for rx in RX_DRIVE + RX_STEER
-                       for reg, ms in FEEDBACK]
+            frames += start_frames()
         if k > 0 and k % 5 == 0:
-            t = k * 1e-3
-            torque = int(9000 * math.sin(2.1 * t) + 3000)
-            counts = int(40000 * math.sin(1.3 * t) + 20000 * math.sin(4.7 * t))
-            frames += [CanFrame(rx, b'\x90' + (torque + 500 * i).to_bytes(2, 'little',
-                                                                          signed=True))
-                       for i, rx in enumerate(RX_DRIVE)]
-            frames += [CanFrame(rx, b'\x6e' + (counts - 3000 * i).to_bytes(4, 'little',
-                                                                           signed=True))
-                       for i, rx in enumerate(RX_STEER)]
+            frames += setpoint_frames(k)
         out.append(frames)
     return out
 

@@ -54,6 +54,24 @@ def _state(sim: Simulation) -> list[float]:
             float(sim.brake.state.on_pads)]
 
 
+def start_frames() -> list[CanFrame]:
+    """The bridge's enable sequence and cyclic feedback requests, to every inverter."""
+    return ([CanFrame(rx, data) for rx in RX_DRIVE + RX_STEER for data in ENABLE]
+            + [CanFrame(rx, bytes([0x3D, reg, ms])) for rx in RX_DRIVE + RX_STEER
+               for reg, ms in FEEDBACK])
+
+
+def setpoint_frames(k: int) -> list[CanFrame]:
+    """The scenario's setpoints at step ``k`` [1 ms]: traction torques and steer counts."""
+    t = k * 1e-3
+    torque = int(9000 * math.sin(2.1 * t) + 3000)
+    counts = int(40000 * math.sin(1.3 * t) + 20000 * math.sin(4.7 * t))
+    return ([CanFrame(rx, b'\x90' + (torque + 500 * i).to_bytes(2, 'little', signed=True))
+             for i, rx in enumerate(RX_DRIVE)]
+            + [CanFrame(rx, b'\x6e' + (counts - 3000 * i).to_bytes(4, 'little', signed=True))
+               for i, rx in enumerate(RX_STEER)])
+
+
 def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any]:
     """Run the scenario; return the frames' digest and count and the sampled states.
 
@@ -73,19 +91,9 @@ def reference_run(profile: str = 'prototype', **overrides: Any) -> dict[str, Any
             counter += 1
             frames.append(keepalive(counter))
         if k == 300:
-            frames += [CanFrame(rx, data) for rx in RX_DRIVE + RX_STEER for data in ENABLE]
-            frames += [CanFrame(rx, bytes([0x3D, reg, ms])) for rx in RX_DRIVE + RX_STEER
-                       for reg, ms in FEEDBACK]
+            frames += start_frames()
         if k > 300 and k % 5 == 0 and not 2000 <= k < 2100:  # 100 ms gap: the time-out
-            t = k * 1e-3
-            torque = int(9000 * math.sin(2.1 * t) + 3000)
-            counts = int(40000 * math.sin(1.3 * t) + 20000 * math.sin(4.7 * t))
-            frames += [CanFrame(rx, b'\x90' + (torque + 500 * i).to_bytes(2, 'little',
-                                                                          signed=True))
-                       for i, rx in enumerate(RX_DRIVE)]
-            frames += [CanFrame(rx, b'\x6e' + (counts - 3000 * i).to_bytes(4, 'little',
-                                                                           signed=True))
-                       for i, rx in enumerate(RX_STEER)]
+            frames += setpoint_frames(k)
         if k == 2300:  # clear the time-out and enable again
             frames += [CanFrame(rx, data) for rx in RX_DRIVE + RX_STEER for data in ENABLE]
         for f in sim.step(frames):

@@ -380,18 +380,20 @@ def test_nan_input_trips_through_the_mca(graph: Graph) -> None:
     assert s['trip_node'] == 'mca', s
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP])
 @pytest.mark.parametrize('victim', ['vehicle_input', 'mca', 'motion_control', 'recorder'])
-def test_chain_node_killed_or_frozen(graph: Graph, victim: str, sig: int) -> None:
+def test_chain_node_frozen_then_killed(graph: Graph, victim: str) -> None:
+    """Frozen (SIGSTOP): a trip on its heartbeat; running again, the graph re-arms; killed
+    (SIGKILL): a trip on its heartbeat again. One graph for both, as on the prototype."""
     graph.start(['plant', 'can_bridge', 'motion_control', 'mca', 'vehicle_input', 'recorder'])
-    graph.arm()
-    graph.procs[victim].signal(sig)
-    graph.wait_state(lambda s: s['state'] == 'TRIPPED')
-    # the victim's heartbeat, unless a neighbour reported its silence first
-    graph.wait_state(lambda s: f'heartbeat lost: {victim}' in s['trip_message']
-                     + s['later_causes'])
-    assert graph.probe.wait_latest(graph.stops, lambda m: m.data is True, 10.0)
-    assert graph.probe.wait_for(lambda: graph.plant_status().get('relay_closed') == 'False',
-                                10.0)
-    if sig == signal.SIGSTOP:
-        graph.procs[victim].signal(signal.SIGCONT)
+    for sig in (signal.SIGSTOP, signal.SIGKILL):
+        graph.arm()
+        graph.procs[victim].signal(sig)
+        graph.wait_state(lambda s: s['state'] == 'TRIPPED')
+        # the victim's heartbeat, unless a neighbour reported its silence first
+        s = graph.wait_state(lambda s: f'heartbeat lost: {victim}' in s['trip_message']
+                             + s['later_causes'])
+        assert graph.probe.wait_latest(graph.stops, lambda m: m.data is True, 10.0), sig
+        assert graph.probe.wait_for(
+            lambda: graph.plant_status().get('relay_closed') == 'False', 10.0), (sig, s)
+        if sig == signal.SIGSTOP:
+            graph.procs[victim].signal(signal.SIGCONT)

@@ -42,7 +42,9 @@ TAU_LOOP = 1.0 / KI
 #: Allowance for sensor noise and the 1 ms integration of the plant [m/s²].
 NOISE = 0.1
 
-T_JUNCTION_DURATION = 40.0
+#: Session length [s]: offline, the washout has the base back at 13 % of its peak
+#: distance after 28 s (25 % after 25 s, 6 % after 40 s); the test asks for below 50 %.
+T_JUNCTION_DURATION = 28.0
 #: k = 0.5 keeps the base inside the prototype's workspace (±100 m) and below its
 #: max_speed (15 m/s): offline, the ideal base peaks near 47 m at 7.7 m/s and is
 #: back within a few metres after 40 s. At k = 1 with the study's low-pass it would

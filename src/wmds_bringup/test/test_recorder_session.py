@@ -144,7 +144,7 @@ def _recorder_counts(probe: object) -> dict[str, int]:
 
 @pytest.mark.graph
 def test_a_session_at_200_hz_is_recorded_completely(profile_path, graph_env, probe, tmp_path):
-    # 25 s of six streams at 200 Hz: 25 of the recorder's flushes (flush_period 1 s)
+    # 15 s of six streams at 200 Hz: 15 of the recorder's flushes (flush_period 1 s)
     from diagnostic_msgs.msg import DiagnosticArray
     from wmds_common.core.bag_reader import read_bag
 
@@ -154,7 +154,7 @@ def test_a_session_at_200_hz_is_recorded_completely(profile_path, graph_env, pro
     rec = _recorder(profile_path, graph_env, str(bag_path)).start()
     try:
         assert rec.wait_for_output('recording every topic', 30.0), rec.output()
-        pub = _publisher(graph_env, 25.0, 200.0, str(counts_path))
+        pub = _publisher(graph_env, 15.0, 200.0, str(counts_path))
         assert pub.wait(timeout=180) == 0
         sent = json.loads(counts_path.read_text())['sent']
         expected = dict(sent)

@@ -45,10 +45,14 @@ def test_a_short_bench_measures_every_figure_from_its_own_source(tmp_path: Path)
     missing = [k for k in CLI_KEYS if k not in result]
     assert not missing, f'cli.md keys missing: {missing}\n{text[-2000:]}'
     assert result['supervision_timeout_factor'] == TIMEOUT_FACTOR
+    # the host's speed beside the CPU figures, before and after the sessions
+    assert all(result['machine'][f'host_loop_s_{k}'] > 0.0 for k in ('before', 'after'))
+    assert 'host speed: 10^6 s += i*i in' in text, text[-2000:]
     figures = result['rates']['200']
-    # measured from 2 s after the start until the session's 7 s are over: at least the
-    # 5 s asked for (no trip); longer when the runner, time-shared beside real-time
-    # nodes on a loaded machine, gets the CPU late (14.7 s once at load average 11)
+    # measured from 2 s after the start for the 5 s asked for (the session's duration
+    # counts from the window's opening): at least 5 s (no trip); longer when the runner,
+    # time-shared beside real-time nodes on a loaded machine, gets the CPU late (14.7 s
+    # once at load average 11). Both windows on the monotonic clock.
     assert figures['window_s'] >= 5.0
     # the CAN reader's record: six inverters get a setpoint at least at min_rate
     bridge = load_profile('prototype').for_node('can_bridge')

@@ -714,7 +714,12 @@ class GraphRunner:
 
     def play(self, duration: float, done_timeout: float | None, wait_done: bool = True,
              on_playing: Callable[[], None] | None = None) -> None:
-        """Start the manoeuvre, wait for its end and for ``duration``."""
+        """Start the manoeuvre, wait for its end and for ``duration``.
+
+        ``duration`` counts from the return of ``on_playing`` (at once without one): a
+        benchmark's measuring window opened in the callback is never cut short by the
+        callback's own time.
+        """
         assert self.monitor is not None
         monitor = self.monitor
         response = monitor.trigger('/vehicle_input/start', timeout=10.0)
@@ -728,17 +733,18 @@ class GraphRunner:
         self.say(f'manoeuvre started ({response.message or "ok"})')
         if on_playing is not None:
             on_playing()
+        t_duration = time.monotonic()
         tty = hasattr(self.out, 'isatty') and self.out.isatty()
 
         def finished() -> bool:
             if monitor.done and self.result.done_after is None:
                 self.result.done_after = time.monotonic() - t0
                 self.say(f'manoeuvre done after {self.result.done_after:.1f} s')
-            return (monitor.done or not wait_done) and time.monotonic() - t0 >= duration
+            return (monitor.done or not wait_done) and time.monotonic() - t_duration >= duration
 
         def progress() -> str:
             view = monitor.state()
-            return (f't = {time.monotonic() - t0:.0f} s of {max(duration, 0.0):g} s, '
+            return (f't = {time.monotonic() - t_duration:.0f} s of {max(duration, 0.0):g} s, '
                     f'watchdog {view.state if view else "?"}'
                     + ('' if monitor.done else ', manoeuvre running'))
 

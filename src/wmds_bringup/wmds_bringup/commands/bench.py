@@ -46,6 +46,7 @@ import json
 import os
 from pathlib import Path
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -414,7 +415,8 @@ def measure_rate(rate: float, duration: float, profile_name: str, verbose: bool,
 
     runner.say(f'bench at {rate:g} Hz for {duration:g} s')
     try:
-        result = runner.run(duration=duration + 2.0, wait_done=False, on_playing=start,
+        # the session's duration counts from the end of start(): the window is never short
+        result = runner.run(duration=duration, wait_done=False, on_playing=start,
                             before_stop=stop)
     finally:
         probe.close()
@@ -654,6 +656,23 @@ def machine() -> dict[str, Any]:
             'load_average_1min': os.getloadavg()[0]}
 
 
+def host_loop_s(runs: int = 5) -> float:
+    """The host's speed: the median time [s] of ``runs`` pure-Python loops of 10^6 ``s += i*i``.
+
+    The same work takes this machine kind 0.08-0.2 s from one hour to the next (the
+    host's load and clock): every CPU figure of a run is read against it, measured
+    before and after the run's sessions.
+    """
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        s = 0
+        for i in range(1_000_000):
+            s += i * i
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def _fmt(value: Any, unit: str = '') -> str:
     if value is None:
         return '-'
@@ -717,6 +736,9 @@ def print_table(result: dict[str, Any]) -> None:
     m = result['machine']
     print(f'machine: {m["cpu"]}, {m["cores"]} cores, Linux {m["kernel"]}, '
           f'Python {m["python"]}, load average {m["load_average_1min"]:.2f}')
+    if 'host_loop_s_before' in m:
+        print(f'host speed: 10^6 s += i*i in {m["host_loop_s_before"]:.3f} s before the '
+              f'sessions, {m["host_loop_s_after"]:.3f} s after (median of 5)')
 
 
 def main(args: argparse.Namespace) -> int:
@@ -725,6 +747,7 @@ def main(args: argparse.Namespace) -> int:
     rates = args.rate or [200.0, 500.0]
     result: dict[str, Any] = {'machine': machine(), 'duration_s': args.duration, 'rates': {},
                               'supervision_timeout_factor': args.timeout_factor}
+    result['machine']['host_loop_s_before'] = host_loop_s()
     code = 0
     with tempfile.TemporaryDirectory(prefix='wmds-bench-') as tmpdir:
         tmp = Path(tmpdir)
@@ -740,6 +763,7 @@ def main(args: argparse.Namespace) -> int:
             result['rates'][f'{rate:g}'] = figures
             if figures.get('session_exit_code'):
                 code = 1
+        result['machine']['host_loop_s_after'] = host_loop_s()
         if not args.no_trips:
             print('trip latencies (wmds_safety.trip_bench) ...', flush=True)
             result.update(trip_latencies())

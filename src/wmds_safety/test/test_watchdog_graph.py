@@ -382,8 +382,11 @@ def test_nan_input_trips_through_the_mca(graph: Graph) -> None:
 
 @pytest.mark.parametrize('victim', ['vehicle_input', 'mca', 'motion_control', 'recorder'])
 def test_chain_node_frozen_then_killed(graph: Graph, victim: str) -> None:
-    """Frozen (SIGSTOP): a trip on its heartbeat; running again, the graph re-arms; killed
-    (SIGKILL): a trip on its heartbeat again. One graph for both, as on the prototype."""
+    """A chain node frozen, then killed: each trips the watchdog on its heartbeat.
+
+    Frozen (SIGSTOP): a trip; running again (SIGCONT), the graph re-arms; killed
+    (SIGKILL): a trip again. One graph for both, as on the prototype.
+    """
     graph.start(['plant', 'can_bridge', 'motion_control', 'mca', 'vehicle_input', 'recorder'])
     for sig in (signal.SIGSTOP, signal.SIGKILL):
         graph.arm()

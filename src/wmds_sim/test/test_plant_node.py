@@ -412,11 +412,17 @@ def test_emergency_stop_end_to_end_over_the_bus(tolerant_plant: Plant) -> None:
     counter = _rearm(bus, 1) - 1
 
     def keep(duration: float, torque: str, extra: tuple[str, ...] = ()) -> None:
-        """Keep-alive and traction frames every 10 ms; ``extra`` frames, one per cycle."""
+        """Keep-alive and traction frames every 10 ms; ``extra`` frames, one per cycle.
+
+        At least one cycle for each ``extra`` frame, however long the cycles take: on a
+        loaded machine four 10 ms cycles can outlast 0.1 s, and then the enable frame was
+        not sent and the base did not move (the likely cause of "the base did not
+        accelerate: 0.00 m/s", twice in a day's clean-clone runs).
+        """
         nonlocal counter
         end = time.monotonic() + duration
         k = 0
-        while time.monotonic() < end:
+        while time.monotonic() < end or k < len(extra):
             counter += 1
             bus.send(0x0F0, bytes([counter % 256, (counter % 256) ^ 0xA5]))
             for rx in RX[:3]:
